@@ -1,0 +1,247 @@
+//! The four domains and what they share: robot bodies, the step's move and
+//! collision, sensors' input scaling, and each robot's brains ("minds").
+//!
+//! One domain per file, each with the same shape: geometry, start state,
+//! the step loop in the spec's order (sense, think, act, move, collide,
+//! score), and the fitness (`spec/domains.md` sections 1-3).
+
+pub mod dual_task;
+pub mod geometry;
+pub mod lone_patrol;
+pub mod maze_robot;
+pub mod patrol;
+pub mod team_patrol;
+pub mod two_rooms;
+
+use crate::brain::Brain;
+use crate::names::Arbitration;
+use crate::profile::{Profile, Scalar};
+use geometry::{Point, Wall, collides, wrap};
+
+/// Rangefinder readings at or below this (after scaling) read 0, and the
+/// reflex treats them as close (`spec/domains.md` section 2).
+pub const RANGE_CUTOFF: f64 = 0.25;
+
+/// The scaled rangefinder input: `(d - radius) / scale`, capped at 1, then 0
+/// at or below the cut-off, in the network's number type
+/// (`original`: `f32(d - r) / f32(scale)` with f32 compares).
+#[inline(always)]
+pub fn range_input<N: Scalar>(d: f64, radius: f64, scale: f64) -> N {
+    let mut s = N::from_f64(d - radius) / N::from_f64(scale);
+    if s > N::ONE {
+        s = N::ONE;
+    }
+    if s <= N::from_f64(RANGE_CUTOFF) {
+        s = N::ZERO;
+    }
+    s
+}
+
+/// A robot's body: pose, speed and collision count.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Body {
+    /// Position x.
+    pub x: f64,
+    /// Position y (grows downward).
+    pub y: f64,
+    /// Heading, radians, clockwise on screen.
+    pub h: f64,
+    /// Speed; carries over between steps until an action sets it.
+    pub v: f64,
+    /// Collisions so far.
+    pub collisions: u32,
+}
+
+impl Body {
+    /// A body at rest at (x, y) with heading h.
+    pub fn at(p: Point, h: f64) -> Body {
+        Body {
+            x: p.0,
+            y: p.1,
+            h,
+            v: 0.0,
+            collisions: 0,
+        }
+    }
+
+    /// The position.
+    #[inline(always)]
+    pub fn pos(&self) -> Point {
+        (self.x, self.y)
+    }
+
+    /// Steps 4 and 5 of section 1: move with this step's v and turned h
+    /// (`dt_move` = the profile's dt), wrap h, and undo the move on
+    /// contact with a wall. Returns whether it collided.
+    #[inline]
+    pub fn advance(&mut self, dt_move: f64, walls: &[Wall], radius: f64) -> bool {
+        let (ox, oy) = (self.x, self.y);
+        self.x += (crate::math::cos(self.h) * self.v) * dt_move;
+        self.y += (crate::math::sin(self.h) * self.v) * dt_move;
+        self.h = wrap(self.h);
+        if collides(walls, self.pos(), radius) {
+            self.x = ox;
+            self.y = oy;
+            self.collisions += 1;
+            true
+        } else {
+            false
+        }
+    }
+}
+
+/// One robot's brains, input buffer and brain-use counters.
+#[derive(Debug, Clone)]
+pub struct Mind<N> {
+    /// The robot's own brains (own state).
+    pub brains: Vec<Brain<N>>,
+    /// The substrate inputs of this step.
+    pub inputs: Vec<N>,
+    /// Steps each brain acted in the current environment.
+    pub brain_steps: Vec<u64>,
+    arbitration: Arbitration,
+}
+
+impl<N: Scalar> Mind<N> {
+    /// A mind over `brains` with `inputs` substrate inputs.
+    pub fn new(brains: Vec<Brain<N>>, inputs: usize, arbitration: Arbitration) -> Mind<N> {
+        let n = brains.len();
+        Mind {
+            brains,
+            inputs: vec![N::ZERO; inputs],
+            brain_steps: vec![0; n],
+            arbitration,
+        }
+    }
+
+    /// Clears every brain and the counters (start of an environment).
+    pub fn reset(&mut self) {
+        self.brains.iter_mut().for_each(Brain::reset);
+        self.brain_steps.fill(0);
+    }
+
+    /// Step 2: activates the brain(s) on this step's inputs and returns the
+    /// acting brain: the only one (1M), the task division's (MT, SPG; only
+    /// it is activated), or the highest preference, ties to the lowest
+    /// index, after activating every brain (2M, 3M, MM).
+    #[inline]
+    pub fn think(&mut self, task_brain: usize) -> usize {
+        let acting = match self.arbitration {
+            Arbitration::Single => {
+                self.brains[0].activate(&self.inputs);
+                0
+            }
+            Arbitration::TaskDivision => {
+                self.brains[task_brain].activate(&self.inputs);
+                task_brain
+            }
+            Arbitration::Preference => {
+                for b in self.brains.iter_mut() {
+                    b.activate(&self.inputs);
+                }
+                let mut best = 0;
+                for i in 1..self.brains.len() {
+                    if self.brains[i].preference() > self.brains[best].preference() {
+                        best = i;
+                    }
+                }
+                best
+            }
+        };
+        self.brain_steps[acting] += 1;
+        acting
+    }
+}
+
+/// What one robot did in one environment.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct RobotOutcome {
+    /// Steps each brain acted.
+    pub brain_steps: Vec<u64>,
+    /// Collisions.
+    pub collisions: u64,
+    /// Final [x, y, heading].
+    pub final_pose: [f64; 3],
+}
+
+/// One recorded step: every robot's pose after the step and the brain that acted.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct TrajectoryStep {
+    /// Per robot [x, y, heading] after the step.
+    pub poses: Vec<[f64; 3]>,
+    /// Per robot, the acting brain.
+    pub brains: Vec<u32>,
+}
+
+/// One environment's outcome.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct EnvOutcome {
+    /// The environment's score (before the evaluation's 1e-7 floor).
+    pub score: f64,
+    /// Steps run.
+    pub steps: u32,
+    /// Per robot.
+    pub robots: Vec<RobotOutcome>,
+    /// Per-step poses and acting brains, when asked for.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub trajectory: Option<Vec<TrajectoryStep>>,
+}
+
+/// Per-step recording of one environment (a no-op unless enabled).
+#[derive(Debug, Default)]
+pub struct Recorder {
+    steps: Option<Vec<TrajectoryStep>>,
+}
+
+impl Recorder {
+    /// A recorder that keeps the trajectory when `on`.
+    pub fn new(on: bool) -> Recorder {
+        Recorder {
+            steps: on.then(Vec::new),
+        }
+    }
+
+    /// Records a step, if enabled.
+    #[inline]
+    pub fn record(&mut self, bodies: &[Body], brains: &[usize]) {
+        if let Some(steps) = &mut self.steps {
+            steps.push(TrajectoryStep {
+                poses: bodies.iter().map(|b| [b.x, b.y, b.h]).collect(),
+                brains: brains.iter().map(|&b| b as u32).collect(),
+            });
+        }
+    }
+
+    /// Finishes the environment's outcome.
+    pub fn finish<N: Scalar>(
+        self,
+        score: f64,
+        steps: u32,
+        bodies: &[Body],
+        minds: &[Mind<N>],
+    ) -> EnvOutcome {
+        EnvOutcome {
+            score,
+            steps,
+            robots: bodies
+                .iter()
+                .zip(minds)
+                .map(|(b, m)| RobotOutcome {
+                    brain_steps: m.brain_steps.clone(),
+                    collisions: b.collisions as u64,
+                    final_pose: [b.x, b.y, b.h],
+                })
+                .collect(),
+            trajectory: self.steps,
+        }
+    }
+}
+
+/// Everything an episode needs besides the domain: the robots' minds and
+/// whether to record the trajectory.
+pub struct Episode<'a, P: Profile> {
+    /// One mind per robot.
+    pub minds: &'a mut [Mind<P::Net>],
+    /// Record per-step poses.
+    pub record: bool,
+}

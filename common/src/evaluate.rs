@@ -1,0 +1,170 @@
+//! `evaluate(genome, domain, method, profile) -> Evaluation`: decode, simulate, score.
+//!
+//! A pure function: the same inputs give the same bits in any process
+//! (`spec/domains.md` section 1). The profile is chosen at run time and
+//! dispatched once to a monomorphised core.
+
+use serde::{Deserialize, Serialize};
+
+use crate::cppn::Cppn;
+use crate::domain::{EnvOutcome, Mind, dual_task, lone_patrol, team_patrol, two_rooms};
+use crate::genome::{Genome, GenomeError};
+use crate::names::{Domain, Method, ProfileKind};
+use crate::profile::{Corrected, Original, Profile};
+use crate::substrate::{Decoder, Layout, has_signal_input};
+
+/// Fitness below this (or NaN) is clamped to it by the evaluation (`spec/domains.md` section 1).
+pub const MIN_FITNESS: f64 = 1e-7;
+
+/// The outcome of one evaluation (the JSON object of `worker eval`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Evaluation {
+    /// The fitness, finite and at least 1e-7.
+    pub fitness: f64,
+    /// Score per environment.
+    pub per_env: Vec<f64>,
+    /// Per robot, steps per brain, summed over environments.
+    pub brain_steps: Vec<Vec<u64>>,
+    /// Collisions of every robot in every environment.
+    pub collisions: u64,
+    /// Robot-steps simulated.
+    pub robot_steps: u64,
+    /// Per environment: score, steps, per robot outcome, optional trajectory.
+    pub envs: Vec<EnvOutcome>,
+}
+
+impl Evaluation {
+    /// Brains that acted in at least `min_share` of robot 0's... of all robots'
+    /// steps (0.0: in at least one step), counted per brain index.
+    pub fn brains_used(&self, min_share: f64) -> usize {
+        let brains = self.brain_steps.iter().map(Vec::len).max().unwrap_or(0);
+        let total: u64 = self.brain_steps.iter().flatten().sum();
+        (0..brains)
+            .filter(|&b| {
+                let steps: u64 = self.brain_steps.iter().filter_map(|r| r.get(b)).sum();
+                steps > 0 && steps as f64 >= min_share * total as f64
+            })
+            .count()
+    }
+}
+
+/// Why a genome cannot be evaluated.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum EvalError {
+    /// The genome does not fit the domain and method.
+    #[error(transparent)]
+    Genome(#[from] GenomeError),
+}
+
+/// Evaluates a genome; `trajectory` also records per-step poses.
+pub fn evaluate(
+    genome: &Genome,
+    domain: Domain,
+    method: Method,
+    profile: ProfileKind,
+    trajectory: bool,
+) -> Result<Evaluation, EvalError> {
+    genome.validate_for(domain, method)?;
+    Ok(match profile {
+        ProfileKind::Corrected => evaluate_with::<Corrected>(genome, domain, method, trajectory),
+        ProfileKind::Original => evaluate_with::<Original>(genome, domain, method, trajectory),
+    })
+}
+
+/// The brains of every robot, decoded from shared CPPN queries.
+pub fn build_minds<P: Profile>(
+    genome: &Genome,
+    domain: Domain,
+    method: Method,
+) -> Vec<Mind<P::Net>> {
+    let layout = Layout::new::<P>(domain, method);
+    let inputs = layout.inputs.len();
+    let mut decoder = Decoder::new(layout, Cppn::new(genome), method.outputs_per_module());
+    let modules: Vec<usize> = (0..genome.modules()).collect();
+    (0..domain.robots())
+        .map(|r| {
+            let z = if domain.has_z_input() {
+                r as f64 - 1.0
+            } else {
+                0.0
+            };
+            let brains = if method.has_s_input() {
+                domain
+                    .spg_s_values()
+                    .iter()
+                    .flat_map(|&s| decoder.decode(&[0], z, s))
+                    .collect()
+            } else {
+                decoder.decode(&modules, z, 0.0)
+            };
+            Mind::new(brains, inputs, method.arbitration())
+        })
+        .collect()
+}
+
+/// Runs the domain's environments on already-built minds.
+pub fn simulate<P: Profile>(
+    minds: &mut [Mind<P::Net>],
+    domain: Domain,
+    method: Method,
+    record: bool,
+) -> Vec<EnvOutcome> {
+    match domain {
+        Domain::TeamPatrol => vec![team_patrol::run::<P>(
+            minds,
+            method.arbitration(),
+            has_signal_input(domain, method),
+            record,
+        )],
+        Domain::LonePatrol => vec![lone_patrol::run::<P>(minds, record)],
+        Domain::DualTask => dual_task::run::<P>(minds, record),
+        Domain::TwoRooms => vec![two_rooms::run::<P>(minds, record)],
+    }
+}
+
+fn evaluate_with<P: Profile>(
+    genome: &Genome,
+    domain: Domain,
+    method: Method,
+    record: bool,
+) -> Evaluation {
+    let mut minds = build_minds::<P>(genome, domain, method);
+    let envs = simulate::<P>(&mut minds, domain, method, record);
+    summarise(envs)
+}
+
+/// Combines environment outcomes into the evaluation: the fitness is the
+/// mean of the environment scores (the dual task's `(hallway + foraging) / 2`,
+/// otherwise the one score), then the 1e-7 clamp.
+pub fn summarise(envs: Vec<EnvOutcome>) -> Evaluation {
+    let raw = match envs.as_slice() {
+        [one] => one.score,
+        [a, b] => (a.score + b.score) / 2.0,
+        _ => unreachable!("every domain has one or two environments"),
+    };
+    let fitness = if raw >= MIN_FITNESS { raw } else { MIN_FITNESS };
+    let robots = envs[0].robots.len();
+    let brain_steps = (0..robots)
+        .map(|r| {
+            let n = envs[0].robots[r].brain_steps.len();
+            (0..n)
+                .map(|b| envs.iter().map(|e| e.robots[r].brain_steps[b]).sum())
+                .collect()
+        })
+        .collect();
+    Evaluation {
+        fitness,
+        per_env: envs.iter().map(|e| e.score).collect(),
+        brain_steps,
+        collisions: envs
+            .iter()
+            .flat_map(|e| &e.robots)
+            .map(|r| r.collisions)
+            .sum(),
+        robot_steps: envs
+            .iter()
+            .map(|e| e.steps as u64 * e.robots.len() as u64)
+            .sum(),
+        envs,
+    }
+}

@@ -1,0 +1,716 @@
+//! The CPPN genome: its types, its JSON interchange form and its validation.
+//!
+//! The JSON form is the one of `shared/design/architecture.md` ("Genome
+//! JSON"). Module membership and output roles follow from position alone:
+//! outputs sorted by id, cut into groups of K (2: W, B; 3: W, B, P). The
+//! JSON's `module` and `role` labels are derived and must agree with that
+//! rule. A genome is first checked on its own ([`Genome::from_json`]:
+//! structure, ids, links, limits), then against the domain and method it
+//! is evaluated for ([`Genome::validate_for`]: inputs and modules).
+
+use std::collections::{HashMap, HashSet};
+use std::fmt;
+
+use serde::{Deserialize, Serialize};
+
+use crate::names::{Domain, Method};
+
+/// Kind of a CPPN neuron.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum NeuronKind {
+    /// The constant-1 bias.
+    Bias,
+    /// One of the CPPN inputs.
+    Input,
+    /// An output (a module's W, B or P).
+    Output,
+    /// A hidden neuron.
+    Hidden,
+}
+
+/// A CPPN activation function (`spec/evolution.md` section 1).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Activation {
+    /// `2/(1+exp(-4.9x)) - 1`; every output uses it.
+    BipolarSigmoid,
+    /// `2*exp(-(2.5x)^2) - 1`.
+    Gaussian,
+    /// `|x|`.
+    Abs,
+    /// `sin(2x)`.
+    Sine,
+}
+
+impl Activation {
+    /// All four, in the order of the add-node draw (`spec/neat.md` 5.5).
+    pub const ALL: [Activation; 4] = [
+        Activation::BipolarSigmoid,
+        Activation::Gaussian,
+        Activation::Abs,
+        Activation::Sine,
+    ];
+}
+
+/// A CPPN input, in the fixed order x1 y1 x2 y2 [z] [s].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum InputName {
+    /// Source x.
+    X1,
+    /// Source y.
+    Y1,
+    /// Target x.
+    X2,
+    /// Target y.
+    Y2,
+    /// Robot index - 1 (team patrol).
+    Z,
+    /// The SPG situation input.
+    S,
+}
+
+impl InputName {
+    /// The expected inputs for a domain and method (`spec/evolution.md` section 1).
+    pub fn expected(domain: Domain, method: Method) -> Vec<InputName> {
+        let mut v = vec![InputName::X1, InputName::Y1, InputName::X2, InputName::Y2];
+        if domain.has_z_input() {
+            v.push(InputName::Z);
+        }
+        if method.has_s_input() {
+            v.push(InputName::S);
+        }
+        v
+    }
+
+    fn as_str(self) -> &'static str {
+        match self {
+            InputName::X1 => "x1",
+            InputName::Y1 => "y1",
+            InputName::X2 => "x2",
+            InputName::Y2 => "y2",
+            InputName::Z => "z",
+            InputName::S => "s",
+        }
+    }
+}
+
+impl fmt::Display for InputName {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// The role of an output within its module.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Role {
+    /// W: substrate link weights.
+    Weight,
+    /// B: substrate neuron biases.
+    Bias,
+    /// P: weights of links into the preference neuron.
+    Preference,
+}
+
+impl Role {
+    /// The role at position `i` of a group.
+    pub fn at(i: usize) -> Role {
+        [Role::Weight, Role::Bias, Role::Preference][i]
+    }
+}
+
+/// A CPPN neuron.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Neuron {
+    /// Unique id (shares the innovation number space with links).
+    pub id: u32,
+    /// Bias, input, output or hidden.
+    pub kind: NeuronKind,
+    /// The activation function; None for the bias and inputs.
+    pub activation: Option<Activation>,
+    /// The input's name; inputs only.
+    pub input: Option<InputName>,
+}
+
+/// A CPPN link.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Link {
+    /// Innovation id, unique within the genome.
+    pub innovation: u64,
+    /// Source neuron id.
+    pub source: u32,
+    /// Target neuron id.
+    pub target: u32,
+    /// Weight (evolution keeps it within [-1.5, 1.5]).
+    pub weight: f64,
+    /// A disabled link is ignored by evaluation; evolution never disables one.
+    pub enabled: bool,
+}
+
+/// Limits on genome size, so that hostile input cannot exhaust memory or time.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct GenomeLimits {
+    /// Most neurons a genome may have.
+    pub max_neurons: usize,
+    /// Most links a genome may have.
+    pub max_links: usize,
+}
+
+impl Default for GenomeLimits {
+    fn default() -> Self {
+        // Paper runs end with tens of neurons and at most a few hundred links;
+        // these bounds are two orders of magnitude above that.
+        GenomeLimits {
+            max_neurons: 10_000,
+            max_links: 100_000,
+        }
+    }
+}
+
+/// What is wrong with a genome. Every message names the neuron or link.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum GenomeError {
+    /// Not valid genome JSON at all.
+    #[error("genome JSON: {0}")]
+    Json(String),
+    /// Too many neurons.
+    #[error("genome has {count} neurons, more than the limit of {limit}")]
+    TooManyNeurons { count: usize, limit: usize },
+    /// Too many links.
+    #[error("genome has {count} links, more than the limit of {limit}")]
+    TooManyLinks { count: usize, limit: usize },
+    /// Two neurons with one id.
+    #[error("genome neuron {id}: duplicate neuron id")]
+    DuplicateNeuron { id: u32 },
+    /// Not exactly one bias.
+    #[error("genome has {count} bias neurons (exactly one is required)")]
+    BiasCount { count: usize },
+    /// An input without a name, or a name on another kind.
+    #[error("genome neuron {id}: {problem}")]
+    BadNeuron { id: u32, problem: String },
+    /// Two links with one innovation id.
+    #[error("genome link {innovation}: duplicate innovation id")]
+    DuplicateInnovation { innovation: u64 },
+    /// Links out of innovation order.
+    #[error(
+        "genome link {innovation}: listed after link {previous} (links must be in ascending innovation order)"
+    )]
+    LinkOrder { innovation: u64, previous: u64 },
+    /// Two links with the same endpoints.
+    #[error(
+        "genome link {innovation}: duplicates link {first} ({from} -> {to}); a source and target may be linked once"
+    )]
+    DuplicateLink {
+        innovation: u64,
+        first: u64,
+        from: u32,
+        to: u32,
+    },
+    /// A link endpoint that is not a neuron.
+    #[error("genome link {innovation}: {end} {id} is not a neuron of this genome")]
+    UnknownNeuron {
+        innovation: u64,
+        end: &'static str,
+        id: u32,
+    },
+    /// A link into the bias or an input.
+    #[error(
+        "genome link {innovation}: target {target} is {what} (inputs and the bias cannot receive links)"
+    )]
+    LinkIntoInput {
+        innovation: u64,
+        target: u32,
+        what: &'static str,
+    },
+    /// A NaN or infinite weight.
+    #[error("genome link {innovation}: weight {weight} is not finite")]
+    NonFiniteWeight { innovation: u64, weight: f64 },
+    /// A derived module/role label that disagrees with the position rule.
+    #[error(
+        "genome neuron {id}: labelled {declared}, but its position among the outputs makes it {expected}"
+    )]
+    OutputLabel {
+        id: u32,
+        declared: String,
+        expected: String,
+    },
+    /// The `modules` field disagrees with the outputs.
+    #[error(
+        "genome declares {declared} modules, but its {outputs} outputs in groups of {k} make {expected}"
+    )]
+    ModuleCount {
+        declared: usize,
+        outputs: usize,
+        k: usize,
+        expected: usize,
+    },
+    /// Inputs that are not the method's.
+    #[error("genome inputs are [{found}], but {domain} with {method} needs [{expected}]")]
+    Inputs {
+        found: String,
+        expected: String,
+        domain: Domain,
+        method: Method,
+    },
+    /// Outputs that do not form the method's modules.
+    #[error("genome has {outputs} outputs, but {method} in {domain} needs {expected}")]
+    Modules {
+        outputs: usize,
+        expected: String,
+        domain: Domain,
+        method: Method,
+    },
+}
+
+/// A CPPN genome. Neurons are kept sorted by id and links by innovation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Genome {
+    neurons: Vec<Neuron>,
+    links: Vec<Link>,
+    /// Outputs per module, K: 3 when the outputs have preference roles, else 2.
+    module_width: usize,
+}
+
+/// The JSON form of a neuron (architecture.md).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct NeuronJson {
+    id: u32,
+    kind: NeuronKind,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    name: Option<InputName>,
+    /// Absent for non-outputs; `null` for an output of a partial group.
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        deserialize_with = "present"
+    )]
+    module: Option<Option<usize>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    role: Option<Role>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    activation: Option<Activation>,
+}
+
+/// Tells a present `null` (Some(None)) from an absent field (None).
+fn present<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<Option<usize>>, D::Error> {
+    Option::<usize>::deserialize(d).map(Some)
+}
+
+/// The JSON form of a link.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct LinkJson {
+    innovation: u64,
+    source: u32,
+    target: u32,
+    weight: f64,
+    #[serde(default = "yes")]
+    enabled: bool,
+}
+
+fn yes() -> bool {
+    true
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct GenomeJson {
+    modules: usize,
+    neurons: Vec<NeuronJson>,
+    links: Vec<LinkJson>,
+}
+
+impl Genome {
+    /// Builds a genome from parts, checking everything [`Genome::from_json`] checks
+    /// except the JSON labels. K is 3 when `preference` is set.
+    pub fn new(
+        mut neurons: Vec<Neuron>,
+        links: Vec<Link>,
+        preference: bool,
+        limits: &GenomeLimits,
+    ) -> Result<Genome, GenomeError> {
+        neurons.sort_by_key(|n| n.id);
+        let g = Genome {
+            neurons,
+            links,
+            module_width: if preference { 3 } else { 2 },
+        };
+        g.check_structure(limits)?;
+        Ok(g)
+    }
+
+    /// Parses and checks genome JSON. Never panics on any input.
+    pub fn from_json(text: &str, limits: &GenomeLimits) -> Result<Genome, GenomeError> {
+        let raw: GenomeJson =
+            serde_json::from_str(text).map_err(|e| GenomeError::Json(e.to_string()))?;
+        Self::from_json_form(raw, limits)
+    }
+
+    fn from_json_form(raw: GenomeJson, limits: &GenomeLimits) -> Result<Genome, GenomeError> {
+        if raw.neurons.len() > limits.max_neurons {
+            return Err(GenomeError::TooManyNeurons {
+                count: raw.neurons.len(),
+                limit: limits.max_neurons,
+            });
+        }
+        if raw.links.len() > limits.max_links {
+            return Err(GenomeError::TooManyLinks {
+                count: raw.links.len(),
+                limit: limits.max_links,
+            });
+        }
+        let preference = raw.neurons.iter().any(|n| n.role == Some(Role::Preference));
+        let neurons: Vec<Neuron> = raw
+            .neurons
+            .iter()
+            .map(|n| Neuron {
+                id: n.id,
+                kind: n.kind,
+                activation: n.activation,
+                input: n.name,
+            })
+            .collect();
+        let links = raw
+            .links
+            .iter()
+            .map(|l| Link {
+                innovation: l.innovation,
+                source: l.source,
+                target: l.target,
+                weight: l.weight,
+                enabled: l.enabled,
+            })
+            .collect();
+        let g = Genome::new(neurons, links, preference, limits)?;
+        // The derived labels must agree with the position rule.
+        let k = g.module_width;
+        let outputs = g.output_ids();
+        let whole = outputs.len() / k;
+        if raw.modules != whole {
+            return Err(GenomeError::ModuleCount {
+                declared: raw.modules,
+                outputs: outputs.len(),
+                k,
+                expected: whole,
+            });
+        }
+        let position: HashMap<u32, usize> =
+            outputs.iter().enumerate().map(|(i, &id)| (id, i)).collect();
+        for n in &raw.neurons {
+            let Some(&pos) = position.get(&n.id) else {
+                if n.module.is_some() || n.role.is_some() {
+                    return Err(GenomeError::BadNeuron {
+                        id: n.id,
+                        problem: "only output neurons have a module and role".into(),
+                    });
+                }
+                continue;
+            };
+            let module = if pos / k < whole { Some(pos / k) } else { None };
+            let role = Role::at(pos % k);
+            let declared_module = n.module.unwrap_or(None);
+            let declared_role = n.role.unwrap_or(role);
+            if declared_module != module || declared_role != role {
+                return Err(GenomeError::OutputLabel {
+                    id: n.id,
+                    declared: describe(declared_module, declared_role),
+                    expected: describe(module, role),
+                });
+            }
+        }
+        Ok(g)
+    }
+
+    fn check_structure(&self, limits: &GenomeLimits) -> Result<(), GenomeError> {
+        if self.neurons.len() > limits.max_neurons {
+            return Err(GenomeError::TooManyNeurons {
+                count: self.neurons.len(),
+                limit: limits.max_neurons,
+            });
+        }
+        if self.links.len() > limits.max_links {
+            return Err(GenomeError::TooManyLinks {
+                count: self.links.len(),
+                limit: limits.max_links,
+            });
+        }
+        let mut kinds: HashMap<u32, NeuronKind> = HashMap::with_capacity(self.neurons.len());
+        for n in &self.neurons {
+            if kinds.insert(n.id, n.kind).is_some() {
+                return Err(GenomeError::DuplicateNeuron { id: n.id });
+            }
+            let bad = |problem: &str| {
+                Err(GenomeError::BadNeuron {
+                    id: n.id,
+                    problem: problem.to_string(),
+                })
+            };
+            match n.kind {
+                NeuronKind::Input if n.input.is_none() => {
+                    return bad("an input needs a name (x1, y1, x2, y2, z or s)");
+                }
+                NeuronKind::Input | NeuronKind::Bias if n.activation.is_some() => {
+                    return bad("the bias and inputs have no activation function");
+                }
+                NeuronKind::Output | NeuronKind::Hidden if n.activation.is_none() => {
+                    return bad("output and hidden neurons need an activation function");
+                }
+                NeuronKind::Bias | NeuronKind::Output | NeuronKind::Hidden if n.input.is_some() => {
+                    return bad("only inputs have a name");
+                }
+                _ => {}
+            }
+        }
+        let biases = self
+            .neurons
+            .iter()
+            .filter(|n| n.kind == NeuronKind::Bias)
+            .count();
+        if biases != 1 {
+            return Err(GenomeError::BiasCount { count: biases });
+        }
+        let mut names = HashSet::new();
+        for n in self.neurons.iter().filter(|n| n.kind == NeuronKind::Input) {
+            if let Some(name) = n.input
+                && !names.insert(name)
+            {
+                return Err(GenomeError::BadNeuron {
+                    id: n.id,
+                    problem: format!("a second input named {name}"),
+                });
+            }
+        }
+        let mut pairs: HashMap<(u32, u32), u64> = HashMap::with_capacity(self.links.len());
+        let mut previous: Option<u64> = None;
+        for l in &self.links {
+            if let Some(p) = previous {
+                if l.innovation == p {
+                    return Err(GenomeError::DuplicateInnovation {
+                        innovation: l.innovation,
+                    });
+                }
+                if l.innovation < p {
+                    return Err(GenomeError::LinkOrder {
+                        innovation: l.innovation,
+                        previous: p,
+                    });
+                }
+            }
+            previous = Some(l.innovation);
+            if !kinds.contains_key(&l.source) {
+                return Err(GenomeError::UnknownNeuron {
+                    innovation: l.innovation,
+                    end: "source",
+                    id: l.source,
+                });
+            }
+            match kinds.get(&l.target) {
+                None => {
+                    return Err(GenomeError::UnknownNeuron {
+                        innovation: l.innovation,
+                        end: "target",
+                        id: l.target,
+                    });
+                }
+                Some(NeuronKind::Input) => {
+                    return Err(GenomeError::LinkIntoInput {
+                        innovation: l.innovation,
+                        target: l.target,
+                        what: "an input neuron",
+                    });
+                }
+                Some(NeuronKind::Bias) => {
+                    return Err(GenomeError::LinkIntoInput {
+                        innovation: l.innovation,
+                        target: l.target,
+                        what: "the bias neuron",
+                    });
+                }
+                _ => {}
+            }
+            if !l.weight.is_finite() {
+                return Err(GenomeError::NonFiniteWeight {
+                    innovation: l.innovation,
+                    weight: l.weight,
+                });
+            }
+            if let Some(&first) = pairs.get(&(l.source, l.target)) {
+                return Err(GenomeError::DuplicateLink {
+                    innovation: l.innovation,
+                    first,
+                    from: l.source,
+                    to: l.target,
+                });
+            }
+            pairs.insert((l.source, l.target), l.innovation);
+        }
+        Ok(())
+    }
+
+    /// Checks that the genome fits a domain and method: exactly the inputs
+    /// x1 y1 x2 y2 [+ z for team patrol] [+ s for SPG], in id order, and the
+    /// method's modules (1M/SPG 1, MT 2 or 3, 2M 2, 3M 3 of W, B [, P]; MM any
+    /// number of at least one, plus at most one partial group).
+    pub fn validate_for(&self, domain: Domain, method: Method) -> Result<(), GenomeError> {
+        let found: Vec<InputName> = self.inputs().filter_map(|n| n.input).collect();
+        let expected = InputName::expected(domain, method);
+        if found != expected {
+            let join = |v: &[InputName]| {
+                v.iter()
+                    .map(|n| n.to_string())
+                    .collect::<Vec<_>>()
+                    .join(" ")
+            };
+            return Err(GenomeError::Inputs {
+                found: join(&found),
+                expected: join(&expected),
+                domain,
+                method,
+            });
+        }
+        let k = method.outputs_per_module();
+        let outputs = self.output_count();
+        let ok = if self.module_width != k && outputs > 0 {
+            false
+        } else {
+            match method.fixed_modules(domain) {
+                Some(m) => outputs == m * k,
+                None => outputs >= k,
+            }
+        };
+        if !ok {
+            let roles = if k == 3 { "W, B, P" } else { "W, B" };
+            let expected = match method.fixed_modules(domain) {
+                Some(m) => format!("{} ({m} module(s) of {roles})", m * k),
+                None => {
+                    format!("at least {k} (modules of {roles}, plus at most one partial group)")
+                }
+            };
+            return Err(GenomeError::Modules {
+                outputs,
+                expected,
+                domain,
+                method,
+            });
+        }
+        Ok(())
+    }
+
+    /// The neurons, sorted by id.
+    pub fn neurons(&self) -> &[Neuron] {
+        &self.neurons
+    }
+
+    /// The links, in ascending innovation order.
+    pub fn links(&self) -> &[Link] {
+        &self.links
+    }
+
+    /// Outputs per module, K.
+    pub fn module_width(&self) -> usize {
+        self.module_width
+    }
+
+    /// The input neurons, in id order.
+    pub fn inputs(&self) -> impl Iterator<Item = &Neuron> {
+        self.neurons.iter().filter(|n| n.kind == NeuronKind::Input)
+    }
+
+    /// The output neuron ids, sorted (the position rule's order).
+    pub fn output_ids(&self) -> Vec<u32> {
+        self.neurons
+            .iter()
+            .filter(|n| n.kind == NeuronKind::Output)
+            .map(|n| n.id)
+            .collect()
+    }
+
+    /// Number of output neurons, O.
+    pub fn output_count(&self) -> usize {
+        self.neurons
+            .iter()
+            .filter(|n| n.kind == NeuronKind::Output)
+            .count()
+    }
+
+    /// Number of hidden neurons, H.
+    pub fn hidden_count(&self) -> usize {
+        self.neurons
+            .iter()
+            .filter(|n| n.kind == NeuronKind::Hidden)
+            .count()
+    }
+
+    /// Whole modules: floor(outputs / K).
+    pub fn modules(&self) -> usize {
+        self.output_count() / self.module_width
+    }
+
+    /// The JSON form of architecture.md, with the derived module and role labels.
+    pub fn to_json(&self) -> String {
+        serde_json::to_string(&self.json_form()).expect("genome JSON form always serialises")
+    }
+
+    /// The JSON form, indented.
+    pub fn to_json_pretty(&self) -> String {
+        serde_json::to_string_pretty(&self.json_form()).expect("genome JSON form always serialises")
+    }
+
+    fn json_form(&self) -> GenomeJson {
+        let k = self.module_width;
+        let outputs = self.output_ids();
+        let whole = outputs.len() / k;
+        let position: HashMap<u32, usize> =
+            outputs.iter().enumerate().map(|(i, &id)| (id, i)).collect();
+        GenomeJson {
+            modules: whole,
+            neurons: self
+                .neurons
+                .iter()
+                .map(|n| {
+                    let (module, role) = match position.get(&n.id) {
+                        Some(&p) => (
+                            Some(if p / k < whole { Some(p / k) } else { None }),
+                            Some(Role::at(p % k)),
+                        ),
+                        None => (None, None),
+                    };
+                    NeuronJson {
+                        id: n.id,
+                        kind: n.kind,
+                        name: n.input,
+                        module,
+                        role,
+                        activation: n.activation,
+                    }
+                })
+                .collect(),
+            links: self
+                .links
+                .iter()
+                .map(|l| LinkJson {
+                    innovation: l.innovation,
+                    source: l.source,
+                    target: l.target,
+                    weight: l.weight,
+                    enabled: l.enabled,
+                })
+                .collect(),
+        }
+    }
+}
+
+fn describe(module: Option<usize>, role: Role) -> String {
+    let role = match role {
+        Role::Weight => "weight",
+        Role::Bias => "bias",
+        Role::Preference => "preference",
+    };
+    match module {
+        Some(m) => format!("module {m} {role}"),
+        None => format!("{role} of the partial group (module null)"),
+    }
+}

@@ -1,0 +1,614 @@
+//! The two fidelity profiles: the network scalar type and one hook per quirk.
+//!
+//! `spec/domains.md` section 7 lists every behaviour in which `original`
+//! (bit for bit the original experiment code, IEEE f32 where it used
+//! `float`) differs from `corrected` (f64, true pi, bugs fixed). Each row of
+//! that table is one item of [`Profile`] below, so the quirks live here and
+//! nowhere else; the domain code calls the hooks and is written once. The
+//! hooks are associated functions of zero-sized types, monomorphised per
+//! profile, so the `corrected` path pays nothing for `original`'s quirks.
+
+use std::fmt::Debug;
+use std::ops::{Add, Div, Mul, Neg, Sub};
+
+use crate::math;
+use crate::names::ProfileKind;
+
+/// The number type of CPPNs and substrate brains: f64 (`corrected`) or f32
+/// (`original`). The activation functions are the profile's exact formulas
+/// (`spec/evolution.md` sections 1 and 2).
+pub trait Scalar:
+    Copy
+    + Debug
+    + Default
+    + PartialOrd
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + Div<Output = Self>
+    + Neg<Output = Self>
+    + Send
+    + Sync
+    + 'static
+{
+    /// 0.
+    const ZERO: Self;
+    /// 1.
+    const ONE: Self;
+    /// Rounds (f32) or keeps (f64) an f64 value.
+    fn from_f64(v: f64) -> Self;
+    /// Widens (f32) or keeps (f64).
+    fn to_f64(self) -> f64;
+    /// |x|.
+    fn abs(self) -> Self;
+    /// CPPN bipolar sigmoid, `2/(1+exp(-4.9x)) - 1`.
+    fn bipolar_sigmoid(self) -> Self;
+    /// CPPN Gaussian, `2*exp(-(2.5x)^2) - 1`.
+    fn gaussian(self) -> Self;
+    /// CPPN sine, `sin(2x)`.
+    fn sine(self) -> Self;
+    /// Substrate neuron activation, `1/(1+exp(-4.9x))`.
+    fn sigmoid(self) -> Self;
+}
+
+/// Slope of both sigmoids (`spec/evolution.md` sections 1 and 2).
+pub const SIGMOID_SLOPE: f64 = 4.9;
+/// Width factor of the CPPN Gaussian (`spec/evolution.md` section 1).
+pub const GAUSSIAN_SCALE: f64 = 2.5;
+/// Frequency factor of the CPPN sine (`spec/evolution.md` section 1).
+pub const SINE_SCALE: f64 = 2.0;
+
+impl Scalar for f64 {
+    const ZERO: Self = 0.0;
+    const ONE: Self = 1.0;
+    #[inline(always)]
+    fn from_f64(v: f64) -> Self {
+        v
+    }
+    #[inline(always)]
+    fn to_f64(self) -> f64 {
+        self
+    }
+    #[inline(always)]
+    fn abs(self) -> Self {
+        f64::abs(self)
+    }
+    #[inline(always)]
+    fn bipolar_sigmoid(self) -> Self {
+        2.0 / (1.0 + math::exp(-SIGMOID_SLOPE * self)) - 1.0
+    }
+    #[inline(always)]
+    fn gaussian(self) -> Self {
+        let t = GAUSSIAN_SCALE * self;
+        2.0 * math::exp(-(t * t)) - 1.0
+    }
+    #[inline(always)]
+    fn sine(self) -> Self {
+        math::sin(SINE_SCALE * self)
+    }
+    #[inline(always)]
+    fn sigmoid(self) -> Self {
+        1.0 / (1.0 + math::exp(-SIGMOID_SLOPE * self))
+    }
+}
+
+/// The original's f32 formulas (`spec/evolution.md` sections 1 and 2):
+/// f32 arithmetic, the transcendental in f64 on the widened argument.
+impl Scalar for f32 {
+    const ZERO: Self = 0.0;
+    const ONE: Self = 1.0;
+    #[inline(always)]
+    fn from_f64(v: f64) -> Self {
+        v as f32
+    }
+    #[inline(always)]
+    fn to_f64(self) -> f64 {
+        self as f64
+    }
+    #[inline(always)]
+    fn abs(self) -> Self {
+        f32::abs(self)
+    }
+    /// `2f/(1f + f32(exp(f64(-4.9f*x)))) - 1f`.
+    #[inline(always)]
+    fn bipolar_sigmoid(self) -> Self {
+        let e = math::exp((-(SIGMOID_SLOPE as f32) * self) as f64) as f32;
+        2.0f32 / (1.0f32 + e) - 1.0f32
+    }
+    /// `f32(2*exp(-(f64(x)*2.5)^2) - 1)`.
+    #[inline(always)]
+    fn gaussian(self) -> Self {
+        let t = self as f64 * GAUSSIAN_SCALE;
+        (2.0 * math::exp(-(t * t)) - 1.0) as f32
+    }
+    /// `f32(sin(f64(2f*x)))`.
+    #[inline(always)]
+    fn sine(self) -> Self {
+        math::sin((SINE_SCALE as f32 * self) as f64) as f32
+    }
+    /// `1f/(1f + f32(exp(f64(-4.9f*x))))`.
+    #[inline(always)]
+    fn sigmoid(self) -> Self {
+        let e = math::exp((-(SIGMOID_SLOPE as f32) * self) as f64) as f32;
+        1.0f32 / (1.0f32 + e)
+    }
+}
+
+/// A 2-D point in world coordinates (f64 in both profiles).
+pub type Point = (f64, f64);
+
+/// Which patrol action the discrete controller chose (`spec/domains.md` section 2).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PatrolChoice {
+    /// Drive forward, with the reflex.
+    Forward,
+    /// v = 0, h -= tau.
+    Left,
+    /// v = 0, h += tau.
+    Right,
+    /// v = 0, no turn (`original` with a NaN output).
+    Halt,
+}
+
+/// pi as the original wrote it for headings and team starts (`spec/domains.md` section 7).
+pub const ORIGINAL_PI_HEADING: f64 = 3.14;
+/// pi as the original wrote it in the pie-slice bearing (`spec/domains.md` section 3).
+pub const ORIGINAL_PI_BEARING: f64 = 3.1415926;
+
+/// One evaluation fidelity profile (`spec/domains.md` section 7): the network
+/// scalar plus one hook per row of the profile table.
+pub trait Profile: Copy + Default + Debug + Send + Sync + 'static {
+    /// Number type of CPPNs and brains.
+    type Net: Scalar;
+    /// Which profile this is.
+    const KIND: ProfileKind;
+
+    /// Substrate x coordinates of a group of n, spread evenly from -1 to 1
+    /// (`spec/evolution.md` section 2), as network scalars.
+    fn substrate_xs(n: usize) -> Vec<Self::Net>;
+    /// Substrate y coordinate written as the f64 literal `y`.
+    fn substrate_y(y: f64) -> Self::Net {
+        Self::Net::from_f64(y)
+    }
+    /// Rangefinder angles, n spread evenly from a to b (`spec/domains.md` section 1).
+    fn rangefinder_angles(n: usize, a: f64, b: f64) -> Vec<f64>;
+    /// The value of pi in degree conversions of headings and team starts.
+    const HEADING_PI: f64;
+    /// Patrol turn increment tau (`spec/domains.md` section 2).
+    fn patrol_tau(dt: f64, omega_num: f64, omega_den: f64) -> f64;
+    /// The discrete patrol choice from outputs [left, forward, right].
+    fn patrol_choice(o: [Self::Net; 3]) -> PatrolChoice;
+    /// Team-patrol start of robot r (`spec/domains.md` section 2a).
+    fn team_start(r: usize, x: f64, y0: f64, spacing: f64) -> Point;
+    /// Maze-robot continuous control: (v, heading change) from outputs
+    /// [o0, o1, o2] (`spec/domains.md` section 3).
+    fn maze_control(o: [Self::Net; 3], speed: f64, turn: f64, dt: f64) -> (f64, f64);
+    /// dt in the position update.
+    fn move_dt(dt: f64) -> f64;
+    /// The index of the pie slice (0 front, 1 right, 2 back, 3 left) that
+    /// holds goal g seen from p with heading h (`spec/domains.md` section 3).
+    fn pie_slice(g: Point, p: Point, h: f64) -> usize;
+    /// The pie target of step 1, if the profile overrides it:
+    /// `original` uses (395, 184) in the dual task, (100, 100) in two rooms.
+    fn first_step_pie_target(two_rooms: bool) -> Option<Point>;
+    /// Whether the hallway's pie slices point at food item 0 from step 2 (`original`).
+    const HALLWAY_PIE_AT_FOOD: bool;
+    /// Whether MT/SPG use brain 1 on the first foraging step (`corrected`) or brain 0.
+    const FORAGING_BRAIN_FROM_FIRST_STEP: bool;
+    /// Whether the foraging and two-rooms distance terms are measured from
+    /// the template robot's start (`original`) instead of the live robot.
+    const DISTANCE_FROM_TEMPLATE: bool;
+    /// Team patrol 2M/3M/MM: robot r's outputs are `V_m[stride*r + k]`,
+    /// stride 4 (`corrected`) or 3 (`original`).
+    const TEAM_OUTPUT_STRIDE: usize;
+    /// Two rooms MT/SPG: band test (`corrected`) or the original's counter.
+    const TWO_ROOMS_COUNTER: bool;
+    /// The "within radius" test of food items and waypoints.
+    fn within(d: f64, radius: f64) -> bool;
+    /// Foraging score from n collected and distance d (section 3a; n < 4).
+    fn foraging_score(n: u32, d: f64, dmax: f64, items: f64) -> f64;
+    /// Two-rooms score from n reached and distance d (section 3b; n < 15).
+    fn two_rooms_score(n: u32, d: f64, dmax: f64, divisor: f64) -> f64;
+    /// The value that replaces a negative environment score.
+    const NEGATIVE_SCORE_FLOOR: f64;
+}
+
+/// The default profile: f64 everywhere, true pi, bugs fixed.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Corrected;
+
+/// Bit for bit the original experiment code.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Original;
+
+/// `x_k = a + k * ((b - a) / (n - 1))` in f64 (`spec/domains.md` section 1);
+/// a group of one sits at the midpoint of a and b.
+pub fn spread_exact(n: usize, a: f64, b: f64) -> Vec<f64> {
+    if n == 1 {
+        return vec![(a + b) / 2.0];
+    }
+    let step = (b - a) / (n - 1) as f64;
+    (0..n).map(|k| a + k as f64 * step).collect()
+}
+
+/// `x_0 = a, x_{k+1} = x_k + step` with the same step, in f64.
+pub fn spread_accumulated(n: usize, a: f64, b: f64) -> Vec<f64> {
+    if n == 1 {
+        return vec![(a + b) / 2.0];
+    }
+    let step = (b - a) / (n - 1) as f64;
+    let mut x = a;
+    (0..n)
+        .map(|_| {
+            let v = x;
+            x += step;
+            v
+        })
+        .collect()
+}
+
+/// The pie-slice boundaries in degrees: front [315, 45), right [45, 135),
+/// back [135, 225), left [225, 315) (`spec/domains.md` section 3).
+pub const PIE_BOUNDS: [f64; 4] = [315.0, 45.0, 135.0, 225.0];
+
+impl Profile for Corrected {
+    type Net = f64;
+    const KIND: ProfileKind = ProfileKind::Corrected;
+
+    fn substrate_xs(n: usize) -> Vec<f64> {
+        spread_exact(n, -1.0, 1.0)
+    }
+    fn rangefinder_angles(n: usize, a: f64, b: f64) -> Vec<f64> {
+        spread_exact(n, a, b)
+    }
+    const HEADING_PI: f64 = std::f64::consts::PI;
+    fn patrol_tau(dt: f64, omega_num: f64, omega_den: f64) -> f64 {
+        dt * (omega_num / omega_den)
+    }
+    #[inline]
+    fn patrol_choice(o: [f64; 3]) -> PatrolChoice {
+        if o[1] >= o[0] && o[1] >= o[2] {
+            PatrolChoice::Forward
+        } else if o[0] >= o[1] && o[0] >= o[2] {
+            PatrolChoice::Left
+        } else {
+            PatrolChoice::Right
+        }
+    }
+    fn team_start(r: usize, x: f64, y0: f64, spacing: f64) -> Point {
+        (x, y0 + spacing * r as f64)
+    }
+    #[inline]
+    fn maze_control(o: [f64; 3], speed: f64, turn: f64, dt: f64) -> (f64, f64) {
+        (speed * o[1], ((o[2] - o[0]) * turn) * dt)
+    }
+    #[inline]
+    fn move_dt(dt: f64) -> f64 {
+        dt
+    }
+    #[inline]
+    fn pie_slice(g: Point, p: Point, h: f64) -> usize {
+        let pi = std::f64::consts::PI;
+        let mut b = (math::atan2(g.1 - p.1, g.0 - p.0) - h) / pi * 180.0;
+        b = b.rem_euclid(360.0);
+        if b >= 360.0 {
+            b -= 360.0;
+        }
+        if b >= PIE_BOUNDS[0] || b < PIE_BOUNDS[1] {
+            0
+        } else if b < PIE_BOUNDS[2] {
+            1
+        } else if b < PIE_BOUNDS[3] {
+            2
+        } else {
+            3
+        }
+    }
+    fn first_step_pie_target(_two_rooms: bool) -> Option<Point> {
+        None
+    }
+    const HALLWAY_PIE_AT_FOOD: bool = false;
+    const FORAGING_BRAIN_FROM_FIRST_STEP: bool = true;
+    const DISTANCE_FROM_TEMPLATE: bool = false;
+    const TEAM_OUTPUT_STRIDE: usize = 4;
+    const TWO_ROOMS_COUNTER: bool = false;
+    #[inline]
+    fn within(d: f64, radius: f64) -> bool {
+        d < radius
+    }
+    fn foraging_score(n: u32, d: f64, dmax: f64, items: f64) -> f64 {
+        (n as f64 + (1.0 - d / dmax)) / items
+    }
+    fn two_rooms_score(n: u32, d: f64, dmax: f64, divisor: f64) -> f64 {
+        (n as f64 + (1.0 - d / dmax)) / divisor
+    }
+    const NEGATIVE_SCORE_FLOOR: f64 = 1e-5;
+}
+
+/// The first-step pie target of the original's dual task (`spec/domains.md` section 7).
+pub const ORIGINAL_FIRST_PIE_DUAL: Point = (395.0, 184.0);
+/// The first-step pie target of the original's two rooms (`spec/domains.md` section 7).
+pub const ORIGINAL_FIRST_PIE_TWO_ROOMS: Point = (100.0, 100.0);
+
+impl Profile for Original {
+    type Net = f32;
+    const KIND: ProfileKind = ProfileKind::Original;
+
+    /// `x_0 = -1, x_{k+1} = x_k + 2f / f32(n - 1)`, all f32; a group of one at 0.
+    fn substrate_xs(n: usize) -> Vec<f32> {
+        if n == 1 {
+            return vec![0.0];
+        }
+        let step = 2.0f32 / (n - 1) as f32;
+        let mut x = -1.0f32;
+        (0..n)
+            .map(|_| {
+                let v = x;
+                x += step;
+                v
+            })
+            .collect()
+    }
+    fn rangefinder_angles(n: usize, a: f64, b: f64) -> Vec<f64> {
+        spread_accumulated(n, a, b)
+    }
+    const HEADING_PI: f64 = ORIGINAL_PI_HEADING;
+    /// `f64(f32(dt) * (f32(num) / f32(den)))`.
+    fn patrol_tau(dt: f64, omega_num: f64, omega_den: f64) -> f64 {
+        (dt as f32 * (omega_num as f32 / omega_den as f32)) as f64
+    }
+    /// The original's difference tests in f32; no test holding (NaN) halts.
+    #[inline]
+    fn patrol_choice(o: [f32; 3]) -> PatrolChoice {
+        if o[1] - o[0] >= 0.0 && o[1] - o[2] >= 0.0 {
+            PatrolChoice::Forward
+        } else if o[0] - o[1] >= 0.0 && o[0] - o[2] >= 0.0 {
+            PatrolChoice::Left
+        } else if o[2] - o[0] >= 0.0 && o[2] - o[1] >= 0.0 {
+            PatrolChoice::Right
+        } else {
+            PatrolChoice::Halt
+        }
+    }
+    /// `(x + r * (cos(1.57) * 30), y0 + r * (sin(1.57) * 30))`, 1.57 = (90/180) * 3.14.
+    fn team_start(r: usize, x: f64, y0: f64, spacing: f64) -> Point {
+        let a = (90.0 / 180.0) * ORIGINAL_PI_HEADING;
+        let r = r as f64;
+        (
+            x + r * (math::cos(a) * spacing),
+            y0 + r * (math::sin(a) * spacing),
+        )
+    }
+    /// `v = f64(20f * o1)`, `dh = f64(((o2 - o0) * 4.28f) * f32(dt))`.
+    #[inline]
+    fn maze_control(o: [f32; 3], speed: f64, turn: f64, dt: f64) -> (f64, f64) {
+        let v = (speed as f32 * o[1]) as f64;
+        let dh = (((o[2] - o[0]) * turn as f32) * dt as f32) as f64;
+        (v, dh)
+    }
+    #[inline]
+    fn move_dt(dt: f64) -> f64 {
+        (dt as f32) as f64
+    }
+    /// The original's rotation-and-atan bearing (`spec/domains.md` section 3).
+    #[inline]
+    fn pie_slice(g: Point, p: Point, h: f64) -> usize {
+        let a = (-h as f32) as f64;
+        let ox = g.0.trunc() - p.0;
+        let oy = g.1.trunc() - p.1;
+        let (sa, ca) = (math::sin(a), math::cos(a));
+        let x = ca * ox - sa * oy;
+        let y = sa * ox + ca * oy;
+        let x = ((x + p.0) - (p.0 as f32) as f64) as f32;
+        let y = ((y + p.1) - (p.1 as f32) as f64) as f32;
+        let ang: f32 = if x == 0.0 {
+            if y > 0.0 { 90.0 } else { 270.0 }
+        } else {
+            let q = y / x;
+            let mut ang = (math::atan(q as f64) / ORIGINAL_PI_BEARING * 180.0) as f32;
+            if !(x > 0.0) {
+                ang += 180.0f32;
+            }
+            ang
+        };
+        // Slices [lo, hi) in order front, right, back, left; front is [315, 405).
+        const SLICES: [(f32, f32); 4] = [
+            (315.0, 405.0),
+            (45.0, 135.0),
+            (135.0, 225.0),
+            (225.0, 315.0),
+        ];
+        let wide = ang as f64 + 360.0;
+        for (i, &(lo, hi)) in SLICES.iter().enumerate() {
+            if (lo <= ang && ang < hi) || (lo as f64 <= wide && wide < hi as f64) {
+                return i;
+            }
+        }
+        // Unreachable for finite inputs (exactly one slice holds); a NaN
+        // bearing turns on no slice in the original, signalled by 4.
+        4
+    }
+    fn first_step_pie_target(two_rooms: bool) -> Option<Point> {
+        Some(if two_rooms {
+            ORIGINAL_FIRST_PIE_TWO_ROOMS
+        } else {
+            ORIGINAL_FIRST_PIE_DUAL
+        })
+    }
+    const HALLWAY_PIE_AT_FOOD: bool = true;
+    const FORAGING_BRAIN_FROM_FIRST_STEP: bool = false;
+    const DISTANCE_FROM_TEMPLATE: bool = true;
+    const TEAM_OUTPUT_STRIDE: usize = 3;
+    const TWO_ROOMS_COUNTER: bool = true;
+    /// `f32(d) < f32(radius)`.
+    #[inline]
+    fn within(d: f64, radius: f64) -> bool {
+        (d as f32) < radius as f32
+    }
+    /// `f64((f32(n) + f32(1 - d/Dmax)) / 4f)`.
+    fn foraging_score(n: u32, d: f64, dmax: f64, items: f64) -> f64 {
+        ((n as f32 + (1.0 - d / dmax) as f32) / items as f32) as f64
+    }
+    /// `f64(f32(n) + f32(1 - d/Dmax)) / 16`.
+    fn two_rooms_score(n: u32, d: f64, dmax: f64, divisor: f64) -> f64 {
+        (n as f32 + (1.0 - d / dmax) as f32) as f64 / divisor
+    }
+    /// `f64(1e-5f)`.
+    const NEGATIVE_SCORE_FLOOR: f64 = 1e-5f32 as f64;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn original_substrate_xs_match_the_spec_values() {
+        // spec/evolution.md section 2, f32 accumulated coordinates.
+        let x6: Vec<f64> = Original::substrate_xs(6)
+            .iter()
+            .map(|&v| v as f64)
+            .collect();
+        assert_eq!(
+            x6,
+            [
+                -1.0,
+                -0.6000000238418579,
+                -0.20000001788139343,
+                0.19999998807907104,
+                0.6000000238418579,
+                1.0
+            ]
+        );
+        let x10: Vec<f64> = Original::substrate_xs(10)
+            .iter()
+            .map(|&v| v as f64)
+            .collect();
+        assert_eq!(
+            x10,
+            [
+                -1.0,
+                -0.7777777910232544,
+                -0.5555555820465088,
+                -0.3333333730697632,
+                -0.11111114919185638,
+                0.11111107468605042,
+                0.3333333134651184,
+                0.555555522441864,
+                0.7777777314186096,
+                0.9999999403953552
+            ]
+        );
+        let x4: Vec<f64> = Original::substrate_xs(4)
+            .iter()
+            .map(|&v| v as f64)
+            .collect();
+        assert_eq!(x4, [-1.0, -0.3333333134651184, 0.3333333730697632, 1.0]);
+        assert_eq!(Original::substrate_xs(1), [0.0]);
+        assert_eq!(Corrected::substrate_xs(3), [-1.0, 0.0, 1.0]);
+    }
+
+    #[test]
+    fn rangefinder_angles_match_the_spec_values() {
+        // spec/domains.md sections 2 and 3.
+        assert_eq!(
+            Corrected::rangefinder_angles(6, -1.3398, 1.3398),
+            [
+                -1.3398,
+                -0.80388,
+                -0.26796,
+                0.2679600000000002,
+                0.8038800000000001,
+                1.3398
+            ]
+        );
+        assert_eq!(
+            Original::rangefinder_angles(6, -1.3398, 1.3398),
+            [
+                -1.3398,
+                -0.80388,
+                -0.26796,
+                0.2679600000000001,
+                0.8038800000000001,
+                1.3398000000000003
+            ]
+        );
+        assert_eq!(
+            Corrected::rangefinder_angles(5, -1.3398, 1.3398),
+            [-1.3398, -0.6699, 0.0, 0.6698999999999999, 1.3398]
+        );
+        assert_eq!(
+            Original::rangefinder_angles(5, -1.3398, 1.3398),
+            [-1.3398, -0.6699, 0.0, 0.6699, 1.3398]
+        );
+    }
+
+    #[test]
+    fn patrol_tau_matches_the_spec_values() {
+        assert_eq!(
+            Corrected::patrol_tau(0.033, 6.28, 3.0),
+            0.033 * (6.28 / 3.0)
+        );
+        assert_eq!(Original::patrol_tau(0.033, 6.28, 3.0), 0.06908000260591507);
+    }
+
+    #[test]
+    fn original_move_dt_matches_the_spec_values() {
+        assert_eq!(Original::move_dt(0.033), 0.032999999821186066);
+        assert_eq!(Original::move_dt(0.2), 0.20000000298023224);
+        assert_eq!(Original::move_dt(0.1), 0.10000000149011612);
+        assert_eq!(Original::NEGATIVE_SCORE_FLOOR, 9.999999747378752e-06);
+    }
+
+    #[test]
+    fn pie_slices_ahead_right_behind_left() {
+        // Heading 0 faces +x; y grows downward, so +y is to the right.
+        let p = (100.0, 100.0);
+        for h in [0.0, 1.0, -2.5] {
+            let (s, c) = (f64::sin(h), f64::cos(h));
+            let at = |fwd: f64, right: f64| (p.0 + c * fwd - s * right, p.1 + s * fwd + c * right);
+            for (goal, slice) in [
+                (at(50.0, 0.0), 0),
+                (at(0.0, 50.0), 1),
+                (at(-50.0, 0.0), 2),
+                (at(0.0, -50.0), 3),
+            ] {
+                assert_eq!(
+                    Corrected::pie_slice(goal, p, h),
+                    slice,
+                    "corrected h={h} slice {slice}"
+                );
+                // The original truncates the goal: use integer goals.
+                let g = (goal.0.round(), goal.1.round());
+                assert_eq!(
+                    Original::pie_slice(g, p, h),
+                    slice,
+                    "original h={h} slice {slice}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn original_patrol_choice_halts_on_nan() {
+        assert_eq!(
+            Original::patrol_choice([f32::NAN, 0.5, 0.2]),
+            PatrolChoice::Halt
+        );
+        assert_eq!(
+            Corrected::patrol_choice([f64::NAN, 0.5, 0.2]),
+            PatrolChoice::Right
+        );
+        assert_eq!(
+            Original::patrol_choice([0.2, 0.5, 0.5]),
+            PatrolChoice::Forward
+        );
+        assert_eq!(
+            Corrected::patrol_choice([0.5, 0.2, 0.5]),
+            PatrolChoice::Left
+        );
+        assert_eq!(
+            Original::patrol_choice([0.1, 0.2, 0.5]),
+            PatrolChoice::Right
+        );
+    }
+}

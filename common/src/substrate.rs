@@ -1,0 +1,320 @@
+//! Substrate layouts and decoding: one CPPN query per point pair, shared by every module.
+//!
+//! `spec/evolution.md` section 2. Neurons sit at fixed coordinates per
+//! domain (rangefinders at y = -1, signal or pie slices, hidden at y = 0,
+//! outputs at y = 1, preference at (0, 0.8)). A module's brain has a link
+//! s -> t when `|W(s, t)| > 0.2`, weight `((|W| - 0.2) / 0.8) * 3 * sign(W)`;
+//! every non-input neuron gets bias `3 * B(0, 0, t)`; links into the
+//! preference neuron use the module's P output; the patrol domains
+//! normalise each target's positive and negative weights to sum to +-3.
+//! [`Decoder::decode`] runs every query once, reads each module's outputs
+//! from the same query results, and builds all the brains.
+
+use crate::brain::{Brain, BrainBuilder};
+use crate::cppn::{Cppn, QueryPoint};
+use crate::names::{Domain, Method};
+use crate::profile::{Profile, Scalar};
+
+/// Substrate link expression threshold on |W| (`spec/evolution.md` section 2).
+pub const WEIGHT_THRESHOLD: f64 = 0.2;
+/// Divisor of the thresholded weight, `1 - WEIGHT_THRESHOLD` as written (section 2).
+pub const WEIGHT_SPAN: f64 = 0.8;
+/// Substrate weights and biases are scaled to +-3 (section 2).
+pub const WEIGHT_SCALE: f64 = 3.0;
+/// Each bias is `B * 3` (section 2).
+pub const BIAS_SCALE: f64 = 3.0;
+/// Patrol normalisation: positive and negative weights of a target sum to +-3 (section 2).
+pub const NORMALISED_SUM: f64 = 3.0;
+
+/// y of the rangefinders (section 2 table).
+pub const Y_RANGEFINDERS: f64 = -1.0;
+/// Position of the team-patrol signal input (section 2 table).
+pub const SIGNAL_POSITION: (f64, f64) = (0.0, -0.8);
+/// y of the four pie slices (section 2 table).
+pub const Y_PIE_SLICES: f64 = -1.2;
+/// y of the hidden layer (section 2 table).
+pub const Y_HIDDEN: f64 = 0.0;
+/// y of the outputs left, forward, right (section 2 table).
+pub const Y_OUTPUTS: f64 = 1.0;
+/// Position of the preference neuron (section 2 table).
+pub const PREFERENCE_POSITION: (f64, f64) = (0.0, 0.8);
+/// Rangefinders of the patrol robot (section 2 table; `spec/domains.md` 2).
+pub const PATROL_RANGEFINDERS: usize = 6;
+/// Hidden neurons of the patrol substrates (section 2 table).
+pub const PATROL_HIDDEN: usize = 9;
+/// Rangefinders of the maze robot (section 2 table; `spec/domains.md` 3).
+pub const MAZE_RANGEFINDERS: usize = 5;
+/// Pie slices of the maze robot (section 2 table).
+pub const PIE_SLICES: usize = 4;
+/// Hidden neurons of the dual-task and two-rooms substrates (section 2 table).
+pub const MAZE_HIDDEN: usize = 10;
+/// Action outputs: left, forward, right.
+pub const ACTION_OUTPUTS: usize = 3;
+
+/// Neuron coordinates of one substrate, in the profile's number type.
+#[derive(Debug, Clone)]
+pub struct Layout<N> {
+    /// Inputs in summation order: rangefinders, then signal or pie slices.
+    pub inputs: Vec<(N, N)>,
+    /// Hidden neurons.
+    pub hidden: Vec<(N, N)>,
+    /// Outputs left, forward, right.
+    pub outputs: Vec<(N, N)>,
+    /// The preference neuron, for preference methods.
+    pub preference: Option<(N, N)>,
+    /// Whether each target's weights are normalised (patrol domains).
+    pub normalise: bool,
+}
+
+fn row<N: Scalar>(xs: Vec<N>, y: N) -> Vec<(N, N)> {
+    xs.into_iter().map(|x| (x, y)).collect()
+}
+
+impl<N: Scalar> Layout<N> {
+    /// The layout of a domain and method under profile P.
+    pub fn new<P: Profile<Net = N>>(domain: Domain, method: Method) -> Layout<N> {
+        let mut inputs;
+        let hidden;
+        if domain.is_patrol() {
+            inputs = row(
+                P::substrate_xs(PATROL_RANGEFINDERS),
+                P::substrate_y(Y_RANGEFINDERS),
+            );
+            if has_signal_input(domain, method) {
+                inputs.push((
+                    P::substrate_y(SIGNAL_POSITION.0),
+                    P::substrate_y(SIGNAL_POSITION.1),
+                ));
+            }
+            hidden = row(P::substrate_xs(PATROL_HIDDEN), P::substrate_y(Y_HIDDEN));
+        } else {
+            inputs = row(
+                P::substrate_xs(MAZE_RANGEFINDERS),
+                P::substrate_y(Y_RANGEFINDERS),
+            );
+            inputs.extend(row(
+                P::substrate_xs(PIE_SLICES),
+                P::substrate_y(Y_PIE_SLICES),
+            ));
+            hidden = row(P::substrate_xs(MAZE_HIDDEN), P::substrate_y(Y_HIDDEN));
+        }
+        Layout {
+            inputs,
+            hidden,
+            outputs: row(P::substrate_xs(ACTION_OUTPUTS), P::substrate_y(Y_OUTPUTS)),
+            preference: method.has_preference().then(|| {
+                (
+                    P::substrate_y(PREFERENCE_POSITION.0),
+                    P::substrate_y(PREFERENCE_POSITION.1),
+                )
+            }),
+            normalise: domain.is_patrol(),
+        }
+    }
+}
+
+/// Whether the substrate has the team-patrol signal input: team patrol with
+/// 1M, 2M, 3M or MM; MT and SPG switch brains at the signal instead
+/// (`spec/domains.md` section 2a).
+pub fn has_signal_input(domain: Domain, method: Method) -> bool {
+    domain == Domain::TeamPatrol && !matches!(method, Method::Mt | Method::Spg)
+}
+
+/// The substrate weight of a CPPN output W, or None when the link is not expressed.
+#[inline]
+pub fn expressed_weight<N: Scalar>(w: N) -> Option<N> {
+    let w = w.to_f64();
+    let a = w.abs();
+    (a > WEIGHT_THRESHOLD)
+        .then(|| N::from_f64(((a - WEIGHT_THRESHOLD) / WEIGHT_SPAN) * WEIGHT_SCALE * w.signum()))
+}
+
+/// Normalises one target's weights in place: positives to sum `NORMALISED_SUM`,
+/// negatives to sum `-NORMALISED_SUM` (computed in f64, rounded to N).
+pub fn normalise<N: Scalar>(links: &mut [(usize, N)]) {
+    let (mut pos, mut neg) = (0.0f64, 0.0f64);
+    for &(_, w) in links.iter() {
+        let w = w.to_f64();
+        if w > 0.0 {
+            pos += w;
+        } else if w < 0.0 {
+            neg += w.abs();
+        }
+    }
+    for (_, w) in links.iter_mut() {
+        let v = w.to_f64();
+        if v > 0.0 {
+            *w = N::from_f64((v / pos) * NORMALISED_SUM);
+        } else if v < 0.0 {
+            *w = N::from_f64((v / neg) * NORMALISED_SUM);
+        }
+    }
+}
+
+/// Decodes a genome's modules into brains, sharing the CPPN queries.
+#[derive(Debug)]
+pub struct Decoder<N> {
+    layout: Layout<N>,
+    cppn: Cppn<N>,
+    k: usize,
+    /// Query results, `outputs` values per query, in the order of `queries`.
+    results: Vec<N>,
+    /// The query points: per target, its bias query then its link queries.
+    plan: Vec<TargetPlan<N>>,
+}
+
+#[derive(Debug, Clone)]
+struct TargetPlan<N> {
+    bias_point: QueryPoint<N>,
+    /// (source index into [inputs | hidden], query point).
+    links: Vec<(usize, QueryPoint<N>)>,
+    /// Whether this is the preference neuron (its links use P).
+    preference: bool,
+}
+
+impl<N: Scalar> Decoder<N> {
+    /// Prepares decoding for a genome compiled as `cppn`.
+    pub fn new(layout: Layout<N>, cppn: Cppn<N>, k: usize) -> Decoder<N> {
+        let n_in = layout.inputs.len();
+        let sources: Vec<(N, N)> = layout
+            .inputs
+            .iter()
+            .chain(&layout.hidden)
+            .copied()
+            .collect();
+        let point = |s: (N, N), t: (N, N)| QueryPoint {
+            x1: s.0,
+            y1: s.1,
+            x2: t.0,
+            y2: t.1,
+        };
+        let bias_point = |t: (N, N)| point((N::ZERO, N::ZERO), t);
+        let mut plan = Vec::new();
+        // Hidden targets: inputs, then hidden (self-links included).
+        for &t in &layout.hidden {
+            plan.push(TargetPlan {
+                bias_point: bias_point(t),
+                links: sources
+                    .iter()
+                    .enumerate()
+                    .map(|(i, &s)| (i, point(s, t)))
+                    .collect(),
+                preference: false,
+            });
+        }
+        // Outputs: hidden only.
+        for &t in &layout.outputs {
+            plan.push(TargetPlan {
+                bias_point: bias_point(t),
+                links: sources
+                    .iter()
+                    .enumerate()
+                    .skip(n_in)
+                    .map(|(i, &s)| (i, point(s, t)))
+                    .collect(),
+                preference: false,
+            });
+        }
+        // Preference: inputs and hidden, weights from P.
+        if let Some(t) = layout.preference {
+            plan.push(TargetPlan {
+                bias_point: bias_point(t),
+                links: sources
+                    .iter()
+                    .enumerate()
+                    .map(|(i, &s)| (i, point(s, t)))
+                    .collect(),
+                preference: true,
+            });
+        }
+        let queries: usize = plan.iter().map(|t| 1 + t.links.len()).sum();
+        let results = vec![N::ZERO; queries * cppn.outputs()];
+        Decoder {
+            layout,
+            cppn,
+            k,
+            results,
+            plan,
+        }
+    }
+
+    /// CPPN queries per decode (for benchmarks).
+    pub fn queries(&self) -> usize {
+        self.plan.iter().map(|t| 1 + t.links.len()).sum()
+    }
+
+    /// Decodes the given modules with CPPN inputs z and S, from one set of queries.
+    pub fn decode(&mut self, modules: &[usize], z: f64, s: f64) -> Vec<Brain<N>> {
+        let (z, s) = (N::from_f64(z), N::from_f64(s));
+        let o = self.cppn.outputs();
+        let mut at = 0;
+        for t in &self.plan {
+            for p in std::iter::once(&t.bias_point).chain(t.links.iter().map(|(_, p)| p)) {
+                self.cppn.query(*p, z, s, &mut self.results[at..at + o]);
+                at += o;
+            }
+        }
+        let n_in = self.layout.inputs.len();
+        let n_hidden = self.layout.hidden.len();
+        let pref = self.layout.preference.is_some();
+        let mut brains = Vec::with_capacity(modules.len());
+        let mut links: Vec<(usize, N)> = Vec::new();
+        for &m in modules {
+            let (w_out, b_out, p_out) = (m * self.k, m * self.k + 1, m * self.k + 2);
+            let mut builder = BrainBuilder::new(n_in, n_hidden, pref);
+            let mut at = 0;
+            for t in &self.plan {
+                let bias = N::from_f64(self.results[at + b_out].to_f64() * BIAS_SCALE);
+                at += o;
+                let weight_out = if t.preference { p_out } else { w_out };
+                links.clear();
+                for &(src, _) in &t.links {
+                    if let Some(w) = expressed_weight(self.results[at + weight_out]) {
+                        links.push((src, w));
+                    }
+                    at += o;
+                }
+                if self.layout.normalise {
+                    normalise(&mut links);
+                }
+                builder.target(bias, links.iter().copied());
+            }
+            brains.push(builder.finish());
+        }
+        brains
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn threshold_and_scaling() {
+        assert_eq!(expressed_weight(0.2f64), None);
+        assert_eq!(expressed_weight(-0.2f64), None);
+        assert_eq!(expressed_weight(0.1f64), None);
+        assert_eq!(expressed_weight(1.0f64), Some(3.0));
+        assert_eq!(expressed_weight(-1.0f64), Some(-3.0));
+        assert_eq!(expressed_weight(0.6f64), Some(((0.6 - 0.2) / 0.8) * 3.0));
+        // original: the f32 output widened, compared with the f64 0.2, rounded to f32.
+        let w = 0.2f32; // f32(0.2) = 0.20000000298... > 0.2 in f64
+        assert_eq!(
+            expressed_weight(w),
+            Some(((w as f64 - 0.2) / 0.8 * 3.0) as f32)
+        );
+    }
+
+    #[test]
+    fn patrol_normalisation_sums_to_three() {
+        let mut links = vec![(0, 1.0f64), (1, -0.5), (2, 2.0), (3, -1.5)];
+        normalise(&mut links);
+        assert_eq!(links[0].1, (1.0 / 3.0) * 3.0);
+        assert_eq!(links[2].1, (2.0 / 3.0) * 3.0);
+        assert_eq!(links[1].1, (-0.5 / 2.0) * 3.0);
+        assert_eq!(links[3].1, (-1.5 / 2.0) * 3.0);
+        let pos: f64 = links.iter().map(|l| l.1).filter(|&w| w > 0.0).sum();
+        let neg: f64 = links.iter().map(|l| l.1).filter(|&w| w < 0.0).sum();
+        assert!((pos - 3.0).abs() < 1e-12 && (neg + 3.0).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,1 @@
+//! The MB-HyperNEAT worker library.
