@@ -186,3 +186,201 @@ impl<N: Scalar> Cppn<N> {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::genome::{GenomeLimits, Link, Neuron};
+
+    fn n(
+        id: u32,
+        kind: NeuronKind,
+        activation: Option<Activation>,
+        input: Option<InputName>,
+    ) -> Neuron {
+        Neuron {
+            id,
+            kind,
+            activation,
+            input,
+        }
+    }
+
+    fn l(innovation: u64, source: u32, target: u32, weight: f64) -> Link {
+        Link {
+            innovation,
+            source,
+            target,
+            weight,
+            enabled: true,
+        }
+    }
+
+    /// bias 0, x1 1, y1 2, x2 3, y2 4, outputs W 5 and B 6, hidden h 7 (Gaussian).
+    /// W <- h (0.8), W <- y2 (1.2); h <- x1 (0.5), h <- bias (-0.3),
+    /// h <- W (0.9, a back edge while W is computed), h <- h (0.4, a self-link);
+    /// B <- x2 (0.7), B <- h (-1.1, h is computed by then and reused).
+    fn hand_genome() -> Genome {
+        use InputName::*;
+        use NeuronKind::*;
+        let neurons = vec![
+            n(0, Bias, None, None),
+            n(1, Input, None, Some(X1)),
+            n(2, Input, None, Some(Y1)),
+            n(3, Input, None, Some(X2)),
+            n(4, Input, None, Some(Y2)),
+            n(5, Output, Some(Activation::BipolarSigmoid), None),
+            n(6, Output, Some(Activation::BipolarSigmoid), None),
+            n(7, Hidden, Some(Activation::Gaussian), None),
+        ];
+        let links = vec![
+            l(10, 7, 5, 0.8),
+            l(11, 4, 5, 1.2),
+            l(12, 1, 7, 0.5),
+            l(13, 0, 7, -0.3),
+            l(14, 5, 7, 0.9),
+            l(15, 7, 7, 0.4),
+            l(16, 3, 6, 0.7),
+            l(17, 7, 6, -1.1),
+        ];
+        Genome::new(neurons, links, false, &GenomeLimits::default()).unwrap()
+    }
+
+    #[test]
+    fn query_of_a_hand_built_genome_matches_a_hand_calculation() {
+        let (x1, y1, x2, y2) = (0.25, -0.5, 0.75, 1.0);
+        let bipolar = |x: f64| 2.0 / (1.0 + (-4.9 * x).exp()) - 1.0;
+        let gauss = |x: f64| 2.0 * (-(2.5 * x) * (2.5 * x)).exp() - 1.0;
+        // h: x1 and bias only (W is on the stack, h is its own back edge).
+        let h = gauss(0.0 + 0.5 * x1 + -0.3 * 1.0);
+        let w = bipolar(0.0 + 0.8 * h + 1.2 * y2);
+        let b = bipolar(0.0 + 0.7 * x2 + -1.1 * h);
+        let mut c = Cppn::<f64>::new(&hand_genome());
+        let mut out = [0.0; 2];
+        c.query(QueryPoint { x1, y1, x2, y2 }, 0.0, 0.0, &mut out);
+        assert_eq!(out, [w, b]);
+    }
+
+    #[test]
+    fn original_query_is_in_f32() {
+        let (x1, x2, y2) = (0.25f32, 0.75f32, 1.0f32);
+        let bipolar = |x: f32| 2.0f32 / (1.0f32 + ((-4.9f32 * x) as f64).exp() as f32) - 1.0f32;
+        let gauss = |x: f32| {
+            let t = x as f64 * 2.5;
+            (2.0 * (-(t * t)).exp() - 1.0) as f32
+        };
+        let h = gauss(0.0f32 + 0.5f32 * x1 + (-0.3f64 as f32) * 1.0f32);
+        let w = bipolar(0.0f32 + 0.8f64 as f32 * h + 1.2f64 as f32 * y2);
+        let b = bipolar(0.0f32 + 0.7f64 as f32 * x2 + (-1.1f64 as f32) * h);
+        let mut c = Cppn::<f32>::new(&hand_genome());
+        let mut out = [0.0f32; 2];
+        c.query(
+            QueryPoint {
+                x1,
+                y1: -0.5,
+                x2,
+                y2,
+            },
+            0.0,
+            0.0,
+            &mut out,
+        );
+        assert_eq!(out, [w, b]);
+    }
+
+    #[test]
+    fn repeated_queries_do_not_leak_state() {
+        let mut c = Cppn::<f64>::new(&hand_genome());
+        let (mut a, mut b) = ([0.0; 2], [0.0; 2]);
+        c.query(
+            QueryPoint {
+                x1: 0.1,
+                y1: 0.2,
+                x2: 0.3,
+                y2: 0.4,
+            },
+            0.0,
+            0.0,
+            &mut a,
+        );
+        c.query(
+            QueryPoint {
+                x1: -1.0,
+                y1: 1.0,
+                x2: -1.0,
+                y2: 1.0,
+            },
+            0.0,
+            0.0,
+            &mut b,
+        );
+        c.query(
+            QueryPoint {
+                x1: 0.1,
+                y1: 0.2,
+                x2: 0.3,
+                y2: 0.4,
+            },
+            0.0,
+            0.0,
+            &mut b,
+        );
+        assert_eq!(a, b);
+    }
+
+    #[test]
+    fn disabled_links_are_ignored() {
+        let g = hand_genome();
+        let mut links = g.links().to_vec();
+        links[1].enabled = false; // y2 -> W
+        let g2 = Genome::new(g.neurons().to_vec(), links, false, &GenomeLimits::default()).unwrap();
+        let (mut a, mut b) = ([0.0; 2], [0.0; 2]);
+        Cppn::<f64>::new(&g2).query(
+            QueryPoint {
+                x1: 0.1,
+                y1: 0.2,
+                x2: 0.3,
+                y2: 0.0,
+            },
+            0.0,
+            0.0,
+            &mut a,
+        );
+        Cppn::<f64>::new(&g).query(
+            QueryPoint {
+                x1: 0.1,
+                y1: 0.2,
+                x2: 0.3,
+                y2: 0.0,
+            },
+            0.0,
+            0.0,
+            &mut b,
+        );
+        assert_eq!(a, b, "with y2 = 0 the disabled link changes nothing");
+        Cppn::<f64>::new(&g2).query(
+            QueryPoint {
+                x1: 0.1,
+                y1: 0.2,
+                x2: 0.3,
+                y2: 1.0,
+            },
+            0.0,
+            0.0,
+            &mut a,
+        );
+        Cppn::<f64>::new(&g).query(
+            QueryPoint {
+                x1: 0.1,
+                y1: 0.2,
+                x2: 0.3,
+                y2: 1.0,
+            },
+            0.0,
+            0.0,
+            &mut b,
+        );
+        assert_ne!(a[0], b[0]);
+        assert_eq!(a[1], b[1]);
+    }
+}

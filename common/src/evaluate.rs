@@ -7,7 +7,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::cppn::Cppn;
-use crate::domain::{EnvOutcome, Mind, dual_task, lone_patrol, team_patrol, two_rooms};
+use crate::domain::{Agent, EnvOutcome, Mind, dual_task, lone_patrol, team_patrol, two_rooms};
 use crate::genome::{Genome, GenomeError};
 use crate::names::{Domain, Method, ProfileKind};
 use crate::profile::{Corrected, Original, Profile};
@@ -102,23 +102,24 @@ pub fn build_minds<P: Profile>(
         .collect()
 }
 
-/// Runs the domain's environments on already-built minds.
-pub fn simulate<P: Profile>(
-    minds: &mut [Mind<P::Net>],
+/// Runs the domain's environments on already-built agents: usually the
+/// [`Mind`]s of [`build_minds`]; scripted controllers fit too.
+pub fn simulate<P: Profile, A: Agent<P::Net>>(
+    agents: &mut [A],
     domain: Domain,
     method: Method,
     record: bool,
 ) -> Vec<EnvOutcome> {
     match domain {
-        Domain::TeamPatrol => vec![team_patrol::run::<P>(
-            minds,
+        Domain::TeamPatrol => vec![team_patrol::run::<P, A>(
+            agents,
             method.arbitration(),
             has_signal_input(domain, method),
             record,
         )],
-        Domain::LonePatrol => vec![lone_patrol::run::<P>(minds, record)],
-        Domain::DualTask => dual_task::run::<P>(minds, record),
-        Domain::TwoRooms => vec![two_rooms::run::<P>(minds, record)],
+        Domain::LonePatrol => vec![lone_patrol::run::<P, A>(agents, record)],
+        Domain::DualTask => dual_task::run::<P, A>(agents, record),
+        Domain::TwoRooms => vec![two_rooms::run::<P, A>(agents, record)],
     }
 }
 
@@ -129,7 +130,7 @@ fn evaluate_with<P: Profile>(
     record: bool,
 ) -> Evaluation {
     let mut minds = build_minds::<P>(genome, domain, method);
-    let envs = simulate::<P>(&mut minds, domain, method, record);
+    let envs = simulate::<P, _>(&mut minds, domain, method, record);
     summarise(envs)
 }
 

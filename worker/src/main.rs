@@ -1,1 +1,140 @@
-fn main() {}
+//! `worker`: evaluate genomes for a master, or by hand (`eval`, `bench`, `fingerprint`).
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::Context;
+use clap::{Parser, Subcommand};
+use common::{Domain, Method, ProfileKind};
+
+#[derive(Parser)]
+#[command(
+    name = "worker",
+    version,
+    about = "MB-HyperNEAT worker: evaluates CPPN genomes"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Evaluate one genome JSON file and print the evaluation as JSON.
+    Eval {
+        /// Genome JSON file (the interchange form of docs/architecture).
+        #[arg(long)]
+        genome: PathBuf,
+        /// team_patrol, lone_patrol, dual_task or two_rooms.
+        #[arg(long)]
+        domain: Domain,
+        /// 1M, SPG, MT, 2M, 3M, MMP, MMR or MMD.
+        #[arg(long)]
+        method: Method,
+        /// corrected (default) or original.
+        #[arg(long, default_value = "corrected")]
+        profile: ProfileKind,
+        /// Also print every step's poses and acting brains.
+        #[arg(long)]
+        trajectory: bool,
+    },
+    /// Print the evaluation fingerprint (a hash of fixed evaluations in both profiles).
+    Fingerprint,
+    /// Measure evaluation speed on deterministic sample genomes (one core).
+    Bench {
+        /// Domains, comma separated (default: all four).
+        #[arg(long, value_delimiter = ',')]
+        domain: Vec<Domain>,
+        /// Methods, comma separated (default: 1M and 3M).
+        #[arg(long, value_delimiter = ',')]
+        method: Vec<Method>,
+        /// Genomes per domain and method.
+        #[arg(long, default_value_t = 200)]
+        genomes: usize,
+        /// Seed of the sample genomes.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// corrected (default) or original.
+        #[arg(long, default_value = "corrected")]
+        profile: ProfileKind,
+        /// Print JSON lines instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) if !e.use_stderr() => {
+            let _ = e.print();
+            return ExitCode::SUCCESS;
+        }
+        Err(e) => {
+            // One line: clap's first line names the problem.
+            let text = e.render().to_string();
+            eprintln!("{}", text.lines().next().unwrap_or("error: bad arguments"));
+            return ExitCode::from(2);
+        }
+    };
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Eval {
+            genome,
+            domain,
+            method,
+            profile,
+            trajectory,
+        } => {
+            let e = worker::eval::eval_file(&genome, domain, method, profile, trajectory)?;
+            println!(
+                "{}",
+                serde_json::to_string(&e).context("serialising the evaluation")?
+            );
+        }
+        Command::Fingerprint => println!("{}", common::fingerprint::fingerprint()),
+        Command::Bench {
+            domain,
+            method,
+            genomes,
+            seed,
+            profile,
+            json,
+        } => {
+            anyhow::ensure!(genomes > 0, "--genomes must be at least 1");
+            let domains = if domain.is_empty() {
+                Domain::ALL.to_vec()
+            } else {
+                domain
+            };
+            let methods = if method.is_empty() {
+                vec![Method::OneModule, Method::ThreeModules]
+            } else {
+                method
+            };
+            let mut rows = Vec::new();
+            for &d in &domains {
+                for &m in &methods {
+                    let row = worker::bench::bench(d, m, profile, genomes, seed);
+                    if json {
+                        println!("{}", serde_json::to_string(&row)?);
+                    }
+                    rows.push(row);
+                }
+            }
+            if !json {
+                print!("{}", worker::bench::table(&rows));
+            }
+        }
+    }
+    Ok(())
+}

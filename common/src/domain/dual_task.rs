@@ -6,7 +6,7 @@
 
 use super::geometry::{Point, Wall, episode_steps, euclid};
 use super::maze_robot::{INITIAL_HEADING, MazeRobot, RADIUS};
-use super::{Body, EnvOutcome, Mind, Recorder};
+use super::{Agent, Body, EnvOutcome, Recorder};
 use crate::profile::Profile;
 
 /// Time step (section 3a).
@@ -48,17 +48,21 @@ pub const FOOD_DISTANCE: f64 = 20.0;
 pub const FORAGING_DMAX: f64 = 593.2461547851562;
 
 /// Runs both environments: the hallway, then foraging.
-pub fn run<P: Profile>(minds: &mut [Mind<P::Net>], record: bool) -> Vec<EnvOutcome> {
+pub fn run<P: Profile, A: Agent<P::Net>>(agents: &mut [A], record: bool) -> Vec<EnvOutcome> {
     let robot = MazeRobot::new::<P>(DT);
     vec![
-        hallway::<P>(&robot, &mut minds[0], record),
-        foraging::<P>(&robot, &mut minds[0], record),
+        hallway::<P, A>(&robot, &mut agents[0], record),
+        foraging::<P, A>(&robot, &mut agents[0], record),
     ]
 }
 
-fn hallway<P: Profile>(robot: &MazeRobot, mind: &mut Mind<P::Net>, record: bool) -> EnvOutcome {
+fn hallway<P: Profile, A: Agent<P::Net>>(
+    robot: &MazeRobot,
+    agent: &mut A,
+    record: bool,
+) -> EnvOutcome {
     let mut body = Body::at(HALLWAY_START, INITIAL_HEADING);
-    mind.reset();
+    agent.reset();
     let mut recorder = Recorder::new(record);
     let steps = episode_steps(DURATION, DT);
     let mut reached = false;
@@ -69,9 +73,9 @@ fn hallway<P: Profile>(robot: &MazeRobot, mind: &mut Mind<P::Net>, record: bool)
             _ => HALLWAY_GOAL,
         };
         // 1. sense, 2. think, 3. act
-        robot.sense::<P>(&body, &HALLWAY, target, &mut mind.inputs);
-        let acting = mind.think(0);
-        robot.act::<P>(&mut body, mind.brains[acting].actions());
+        robot.sense::<P>(&body, &HALLWAY, target, agent.inputs_mut());
+        let acting = agent.think(0, &body);
+        robot.act::<P>(&mut body, agent.actions(acting));
         // 4, 5. move and collide
         body.advance(robot.dt_move, &HALLWAY, RADIUS);
         recorder.record(std::slice::from_ref(&body), &[acting]);
@@ -89,13 +93,17 @@ fn hallway<P: Profile>(robot: &MazeRobot, mind: &mut Mind<P::Net>, record: bool)
         floor_negative::<P>(score),
         steps,
         std::slice::from_ref(&body),
-        std::slice::from_ref(mind),
+        std::slice::from_ref(agent),
     )
 }
 
-fn foraging<P: Profile>(robot: &MazeRobot, mind: &mut Mind<P::Net>, record: bool) -> EnvOutcome {
+fn foraging<P: Profile, A: Agent<P::Net>>(
+    robot: &MazeRobot,
+    agent: &mut A,
+    record: bool,
+) -> EnvOutcome {
     let mut body = Body::at(FORAGING_START, INITIAL_HEADING);
-    mind.reset();
+    agent.reset();
     let mut recorder = Recorder::new(record);
     let steps = episode_steps(DURATION, DT);
     let mut n = 0u32;
@@ -111,9 +119,9 @@ fn foraging<P: Profile>(robot: &MazeRobot, mind: &mut Mind<P::Net>, record: bool
             1
         };
         // 1. sense, 2. think, 3. act
-        robot.sense::<P>(&body, &[], target, &mut mind.inputs);
-        let acting = mind.think(task_brain);
-        robot.act::<P>(&mut body, mind.brains[acting].actions());
+        robot.sense::<P>(&body, &[], target, agent.inputs_mut());
+        let acting = agent.think(task_brain, &body);
+        robot.act::<P>(&mut body, agent.actions(acting));
         // 4, 5. move (no walls)
         body.advance(robot.dt_move, &[], RADIUS);
         recorder.record(std::slice::from_ref(&body), &[acting]);
@@ -137,7 +145,7 @@ fn foraging<P: Profile>(robot: &MazeRobot, mind: &mut Mind<P::Net>, record: bool
         floor_negative::<P>(score),
         steps,
         std::slice::from_ref(&body),
-        std::slice::from_ref(mind),
+        std::slice::from_ref(agent),
     )
 }
 

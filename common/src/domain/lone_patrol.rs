@@ -6,7 +6,7 @@
 
 use super::geometry::{Point, episode_steps, euclid, manhattan};
 use super::patrol::{DT, EAST, HOME, NORTH, PLUS_MAZE, PatrolRobot, RADIUS, RANGEFINDERS, WEST};
-use super::{Body, EnvOutcome, Mind, Recorder};
+use super::{Agent, Body, EnvOutcome, Recorder};
 
 /// Episode duration in seconds: 2425 steps at dt 0.033 (section 1).
 pub const DURATION: f64 = 80.0;
@@ -25,11 +25,14 @@ const N_INDEX: usize = 2;
 const H_INDEX: usize = 3;
 
 /// Runs the episode for one robot.
-pub fn run<P: crate::profile::Profile>(minds: &mut [Mind<P::Net>], record: bool) -> EnvOutcome {
+pub fn run<P: crate::profile::Profile, A: Agent<P::Net>>(
+    agents: &mut [A],
+    record: bool,
+) -> EnvOutcome {
     let robot = PatrolRobot::new::<P>();
     let mut body = Body::at(HOME, robot.heading);
-    let mind = &mut minds[0];
-    mind.reset();
+    let agent = &mut agents[0];
+    agent.reset();
     let mut recorder = Recorder::new(record);
     let steps = episode_steps(DURATION, DT);
     let mut fitness = 0.0f64;
@@ -38,12 +41,12 @@ pub fn run<P: crate::profile::Profile>(minds: &mut [Mind<P::Net>], record: bool)
 
     for _ in 1..=steps {
         // 1. sense
-        robot.sense(&body, &mut mind.inputs);
+        robot.sense(&body, agent.inputs_mut());
         // 2. think
-        let acting = mind.think(task_brain);
+        let acting = agent.think(task_brain, &body);
         // 3. act
-        let outputs = mind.brains[acting].actions();
-        robot.act::<P>(&mut body, outputs, &mind.inputs[..RANGEFINDERS]);
+        let outputs = agent.actions(acting);
+        robot.act::<P>(&mut body, outputs, &agent.inputs()[..RANGEFINDERS]);
         // 4, 5. move and collide
         body.advance(robot.dt_move, &PLUS_MAZE, RADIUS);
         recorder.record(std::slice::from_ref(&body), &[acting]);
@@ -73,6 +76,6 @@ pub fn run<P: crate::profile::Profile>(minds: &mut [Mind<P::Net>], record: bool)
         fitness,
         steps,
         std::slice::from_ref(&body),
-        std::slice::from_ref(mind),
+        std::slice::from_ref(agent),
     )
 }

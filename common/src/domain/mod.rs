@@ -15,7 +15,7 @@ pub mod two_rooms;
 
 use crate::brain::Brain;
 use crate::names::Arbitration;
-use crate::profile::{Profile, Scalar};
+use crate::profile::Scalar;
 use geometry::{Point, Wall, collides, wrap};
 
 /// Rangefinder readings at or below this (after scaling) read 0, and the
@@ -90,6 +90,32 @@ impl Body {
     }
 }
 
+/// What drives one robot: fills nothing itself, but owns the substrate
+/// input buffer the domain writes, decides the acting brain (step 2), and
+/// exposes each brain's outputs [left, forward, right, preference]. A
+/// [`Mind`] does this with decoded brains; `crate::scripted` has
+/// non-neural controllers that act through the same effectors.
+pub trait Agent<N: Scalar> {
+    /// Clears all state (start of an environment).
+    fn reset(&mut self);
+    /// The substrate inputs the domain fills in step 1.
+    fn inputs_mut(&mut self) -> &mut [N];
+    /// The inputs of this step.
+    fn inputs(&self) -> &[N];
+    /// Step 2: activate and return the acting brain; `task_brain` is the
+    /// task division's choice, `body` the robot's state at the start of the step.
+    fn think(&mut self, task_brain: usize, body: &Body) -> usize;
+    /// Output k (left, forward, right, preference) of brain m after `think`.
+    fn value(&self, m: usize, k: usize) -> N;
+    /// The action outputs [left, forward, right] of brain m.
+    #[inline(always)]
+    fn actions(&self, m: usize) -> [N; 3] {
+        [self.value(m, 0), self.value(m, 1), self.value(m, 2)]
+    }
+    /// Steps each brain acted since the last reset.
+    fn brain_steps(&self) -> &[u64];
+}
+
 /// One robot's brains, input buffer and brain-use counters.
 #[derive(Debug, Clone)]
 pub struct Mind<N> {
@@ -113,11 +139,31 @@ impl<N: Scalar> Mind<N> {
             arbitration,
         }
     }
+}
 
-    /// Clears every brain and the counters (start of an environment).
-    pub fn reset(&mut self) {
+impl<N: Scalar> Agent<N> for Mind<N> {
+    fn reset(&mut self) {
         self.brains.iter_mut().for_each(Brain::reset);
         self.brain_steps.fill(0);
+    }
+
+    #[inline(always)]
+    fn inputs_mut(&mut self) -> &mut [N] {
+        &mut self.inputs
+    }
+
+    #[inline(always)]
+    fn inputs(&self) -> &[N] {
+        &self.inputs
+    }
+
+    #[inline(always)]
+    fn value(&self, m: usize, k: usize) -> N {
+        self.brains[m].value(k)
+    }
+
+    fn brain_steps(&self) -> &[u64] {
+        &self.brain_steps
     }
 
     /// Step 2: activates the brain(s) on this step's inputs and returns the
@@ -125,7 +171,7 @@ impl<N: Scalar> Mind<N> {
     /// it is activated), or the highest preference, ties to the lowest
     /// index, after activating every brain (2M, 3M, MM).
     #[inline]
-    pub fn think(&mut self, task_brain: usize) -> usize {
+    fn think(&mut self, task_brain: usize, _body: &Body) -> usize {
         let acting = match self.arbitration {
             Arbitration::Single => {
                 self.brains[0].activate(&self.inputs);
@@ -213,21 +259,21 @@ impl Recorder {
     }
 
     /// Finishes the environment's outcome.
-    pub fn finish<N: Scalar>(
+    pub fn finish<N: Scalar, A: Agent<N>>(
         self,
         score: f64,
         steps: u32,
         bodies: &[Body],
-        minds: &[Mind<N>],
+        agents: &[A],
     ) -> EnvOutcome {
         EnvOutcome {
             score,
             steps,
             robots: bodies
                 .iter()
-                .zip(minds)
+                .zip(agents)
                 .map(|(b, m)| RobotOutcome {
-                    brain_steps: m.brain_steps.clone(),
+                    brain_steps: m.brain_steps().to_vec(),
                     collisions: b.collisions as u64,
                     final_pose: [b.x, b.y, b.h],
                 })
@@ -235,13 +281,4 @@ impl Recorder {
             trajectory: self.steps,
         }
     }
-}
-
-/// Everything an episode needs besides the domain: the robots' minds and
-/// whether to record the trajectory.
-pub struct Episode<'a, P: Profile> {
-    /// One mind per robot.
-    pub minds: &'a mut [Mind<P::Net>],
-    /// Record per-step poses.
-    pub record: bool,
 }

@@ -7,7 +7,7 @@
 
 use super::geometry::{Point, episode_steps, euclid, manhattan};
 use super::patrol::{DT, EAST, HOME, NORTH, PLUS_MAZE, PatrolRobot, RADIUS, RANGEFINDERS, WEST};
-use super::{Body, EnvOutcome, Mind, Recorder};
+use super::{Agent, Body, EnvOutcome, Recorder};
 use crate::names::Arbitration;
 use crate::profile::{Profile, Scalar};
 
@@ -52,8 +52,8 @@ pub fn sample_interval() -> u32 {
 
 /// Runs the episode. `signal_input`: whether the substrate has the signal
 /// input (1M, 2M, 3M, MM); otherwise the task division switches brains.
-pub fn run<P: Profile>(
-    minds: &mut [Mind<P::Net>],
+pub fn run<P: Profile, A: Agent<P::Net>>(
+    agents: &mut [A],
     arbitration: Arbitration,
     signal_input: bool,
     record: bool,
@@ -67,7 +67,7 @@ pub fn run<P: Profile>(
             )
         })
         .collect();
-    minds.iter_mut().for_each(Mind::reset);
+    agents.iter_mut().for_each(A::reset);
     let mut recorder = Recorder::new(record);
     let steps = episode_steps(DURATION, DT);
     let interval = sample_interval();
@@ -84,24 +84,25 @@ pub fn run<P: Profile>(
     for step in 1..=steps {
         let task_brain = usize::from(signal);
         // 1. sense
-        for (mind, body) in minds.iter_mut().zip(&bodies) {
-            robot.sense(body, &mut mind.inputs);
+        for (agent, body) in agents.iter_mut().zip(&bodies) {
+            let inputs = agent.inputs_mut();
+            robot.sense(body, inputs);
             if signal_input {
-                mind.inputs[SIGNAL_INPUT] = if signal { P::Net::ONE } else { P::Net::ZERO };
+                inputs[SIGNAL_INPUT] = if signal { P::Net::ONE } else { P::Net::ZERO };
             }
         }
         // 2. think
-        for (a, mind) in acting.iter_mut().zip(minds.iter_mut()) {
-            *a = mind.think(task_brain);
+        for ((a, agent), body) in acting.iter_mut().zip(agents.iter_mut()).zip(&bodies) {
+            *a = agent.think(task_brain, body);
         }
         // 3. act
         for r in 0..ROBOTS {
             let outputs = if arbitration == Arbitration::Preference {
-                team_outputs::<P>(minds, acting[r], r)
+                team_outputs::<P, A>(agents, acting[r], r)
             } else {
-                minds[r].brains[acting[r]].actions()
+                agents[r].actions(acting[r])
             };
-            robot.act::<P>(&mut bodies[r], outputs, &minds[r].inputs[..RANGEFINDERS]);
+            robot.act::<P>(&mut bodies[r], outputs, &agents[r].inputs()[..RANGEFINDERS]);
         }
         // 4, 5. move and collide
         for body in bodies.iter_mut() {
@@ -162,7 +163,7 @@ pub fn run<P: Profile>(
         + ret_final(1)
         + visit_final(2)
         + ret_final(2);
-    recorder.finish(fitness, steps, &bodies, minds)
+    recorder.finish(fitness, steps, &bodies, agents)
 }
 
 /// `g_p`: 1 if some robot is within the visit distance of p, else the best
@@ -183,10 +184,10 @@ fn visit_reward(p: Point, bodies: &[Body]) -> f64 {
 
 /// Robot r's action outputs under preference arbitration: `V_m[stride*r + k]`,
 /// V_m = [left, forward, right, preference] of every robot's brain m (section 2a).
-fn team_outputs<P: Profile>(minds: &[Mind<P::Net>], m: usize, r: usize) -> [P::Net; 3] {
+fn team_outputs<P: Profile, A: Agent<P::Net>>(agents: &[A], m: usize, r: usize) -> [P::Net; 3] {
     let at = |k: usize| {
         let i = P::TEAM_OUTPUT_STRIDE * r + k;
-        minds[i / 4].brains[m].value(i % 4)
+        agents[i / 4].value(m, i % 4)
     };
     [at(0), at(1), at(2)]
 }

@@ -7,7 +7,7 @@
 
 use super::geometry::{Point, Wall, episode_steps, euclid};
 use super::maze_robot::{INITIAL_HEADING, MazeRobot, RADIUS};
-use super::{Body, EnvOutcome, Mind, Recorder};
+use super::{Agent, Body, EnvOutcome, Recorder};
 use crate::profile::Profile;
 
 /// Time step (section 3b).
@@ -174,11 +174,11 @@ fn in_band(y: f64) -> bool {
 }
 
 /// Runs the episode.
-pub fn run<P: Profile>(minds: &mut [Mind<P::Net>], record: bool) -> EnvOutcome {
+pub fn run<P: Profile, A: Agent<P::Net>>(agents: &mut [A], record: bool) -> EnvOutcome {
     let robot = MazeRobot::new::<P>(DT);
     let mut body = Body::at(START, INITIAL_HEADING);
-    let mind = &mut minds[0];
-    mind.reset();
+    let agent = &mut agents[0];
+    agent.reset();
     let mut recorder = Recorder::new(record);
     let max_steps = episode_steps(DURATION, DT);
     let mut n = 0usize;
@@ -197,9 +197,9 @@ pub fn run<P: Profile>(minds: &mut [Mind<P::Net>], record: bool) -> EnvOutcome {
             usize::from(!in_band(body.y))
         };
         // 1. sense, 2. think, 3. act
-        robot.sense::<P>(&body, &WALLS, target, &mut mind.inputs);
-        let acting = mind.think(task_brain);
-        robot.act::<P>(&mut body, mind.brains[acting].actions());
+        robot.sense::<P>(&body, &WALLS, target, agent.inputs_mut());
+        let acting = agent.think(task_brain, &body);
+        robot.act::<P>(&mut body, agent.actions(acting));
         // 4, 5. move and collide
         let collided = body.advance(robot.dt_move, &WALLS, RADIUS);
         recorder.record(std::slice::from_ref(&body), &[acting]);
@@ -232,6 +232,6 @@ pub fn run<P: Profile>(minds: &mut [Mind<P::Net>], record: bool) -> EnvOutcome {
         score,
         steps,
         std::slice::from_ref(&body),
-        std::slice::from_ref(mind),
+        std::slice::from_ref(agent),
     )
 }
