@@ -1,0 +1,273 @@
+//! Genome JSON and validation: every rule of the architecture's genome
+//! section gives a precise error naming the neuron or link, and no input
+//! (truncated, garbage, hostile) panics.
+
+use common::genome::{Genome, GenomeError, GenomeLimits};
+use common::sample::{initial_genome, sample_genome};
+use common::{Domain, Method};
+use serde_json::{Value, json};
+
+fn limits() -> GenomeLimits {
+    GenomeLimits::default()
+}
+
+fn base() -> Value {
+    serde_json::from_str(&initial_genome(Domain::DualTask, Method::OneModule, 1).to_json()).unwrap()
+}
+
+fn parse(v: &Value) -> Result<Genome, GenomeError> {
+    Genome::from_json(&v.to_string(), &limits())
+}
+
+fn err(v: &Value) -> String {
+    parse(v).unwrap_err().to_string()
+}
+
+#[test]
+fn json_round_trips_exactly() {
+    for &d in Domain::ALL {
+        for &m in Method::ALL {
+            let g = sample_genome(d, m, 3, 3);
+            let back = Genome::from_json(&g.to_json_pretty(), &limits()).unwrap();
+            assert_eq!(back, g);
+            assert_eq!(back.to_json(), g.to_json());
+        }
+    }
+}
+
+#[test]
+fn golden_json_parses_with_its_labels() {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/golden");
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let p = entry.unwrap().path();
+        if p.extension().is_some_and(|e| e == "json") {
+            let g = Genome::from_json(&std::fs::read_to_string(&p).unwrap(), &limits()).unwrap();
+            assert!(g.modules() >= 1, "{}", p.display());
+        }
+    }
+}
+
+#[test]
+fn unknown_neuron_ids_are_named() {
+    let mut v = base();
+    v["links"][0]["target"] = json!(77);
+    assert_eq!(
+        err(&v),
+        "genome link 7: target 77 is not a neuron of this genome"
+    );
+    let mut v = base();
+    v["links"][1]["source"] = json!(99);
+    assert_eq!(
+        err(&v),
+        "genome link 8: source 99 is not a neuron of this genome"
+    );
+}
+
+#[test]
+fn duplicate_ids_and_innovations_are_rejected() {
+    let mut v = base();
+    v["neurons"][2]["id"] = json!(1);
+    assert_eq!(err(&v), "genome neuron 1: duplicate neuron id");
+    let mut v = base();
+    v["links"][1]["innovation"] = json!(7);
+    assert_eq!(err(&v), "genome link 7: duplicate innovation id");
+    let mut v = base();
+    v["links"][1]["source"] = v["links"][0]["source"].clone();
+    assert_eq!(
+        err(&v),
+        "genome link 8: duplicates link 7 (0 -> 5); a source and target may be linked once"
+    );
+    let mut v = base();
+    let l = v["links"][0].clone();
+    v["links"].as_array_mut().unwrap().push(l);
+    assert!(
+        err(&v).contains("ascending innovation order"),
+        "{}",
+        err(&v)
+    );
+}
+
+#[test]
+fn links_into_inputs_or_the_bias_are_rejected() {
+    let mut v = base();
+    v["links"][0]["target"] = json!(2);
+    assert_eq!(
+        err(&v),
+        "genome link 7: target 2 is an input neuron (inputs and the bias cannot receive links)"
+    );
+    let mut v = base();
+    v["links"][0]["target"] = json!(0);
+    assert_eq!(
+        err(&v),
+        "genome link 7: target 0 is the bias neuron (inputs and the bias cannot receive links)"
+    );
+}
+
+#[test]
+fn non_finite_weights_are_rejected() {
+    // JSON has no NaN literal and an overflowing literal is out of range for
+    // the parser; built genomes (and the wire form) check the rule itself.
+    let w = base()["links"][0]["weight"].to_string();
+    let text = base()
+        .to_string()
+        .replacen(&format!("\"weight\":{w}"), "\"weight\":1e999", 1);
+    let e = Genome::from_json(&text, &limits()).unwrap_err().to_string();
+    assert!(e.starts_with("genome JSON: number out of range"), "{e}");
+    let g = initial_genome(Domain::DualTask, Method::OneModule, 1);
+    let mut links = g.links().to_vec();
+    links[3].weight = f64::NAN;
+    let e = Genome::new(g.neurons().to_vec(), links, false, &limits())
+        .unwrap_err()
+        .to_string();
+    assert_eq!(e, "genome link 10: weight NaN is not finite");
+}
+
+#[test]
+fn size_limits_are_configurable() {
+    let g = base().to_string();
+    let small = GenomeLimits {
+        max_neurons: 5,
+        max_links: 100,
+    };
+    assert_eq!(
+        Genome::from_json(&g, &small).unwrap_err().to_string(),
+        "genome has 7 neurons, more than the limit of 5"
+    );
+    let small = GenomeLimits {
+        max_neurons: 100,
+        max_links: 3,
+    };
+    assert_eq!(
+        Genome::from_json(&g, &small).unwrap_err().to_string(),
+        "genome has 10 links, more than the limit of 3"
+    );
+}
+
+#[test]
+fn labels_must_follow_the_position_rule() {
+    let mut v = base();
+    v["neurons"][5]["role"] = json!("bias");
+    assert_eq!(
+        err(&v),
+        "genome neuron 5: labelled module 0 bias, but its position among the outputs makes it module 0 weight"
+    );
+    let mut v = base();
+    v["neurons"][6]["module"] = json!(1);
+    assert!(
+        err(&v).starts_with("genome neuron 6: labelled module 1 bias"),
+        "{}",
+        err(&v)
+    );
+    let mut v = base();
+    v["modules"] = json!(2);
+    assert_eq!(
+        err(&v),
+        "genome declares 2 modules, but its 2 outputs in groups of 2 make 1"
+    );
+    let mut v = base();
+    v["neurons"][1]["module"] = json!(0);
+    assert_eq!(
+        err(&v),
+        "genome neuron 1: only output neurons have a module and role"
+    );
+}
+
+#[test]
+fn inputs_and_modules_must_fit_the_method() {
+    let g = initial_genome(Domain::DualTask, Method::OneModule, 1);
+    assert_eq!(
+        g.validate_for(Domain::TeamPatrol, Method::OneModule)
+            .unwrap_err()
+            .to_string(),
+        "genome inputs are [x1 y1 x2 y2], but team_patrol with 1M needs [x1 y1 x2 y2 z]"
+    );
+    assert_eq!(
+        g.validate_for(Domain::DualTask, Method::Mt)
+            .unwrap_err()
+            .to_string(),
+        "genome has 2 outputs, but MT in dual_task needs 4 (2 module(s) of W, B)"
+    );
+    assert!(
+        g.validate_for(Domain::DualTask, Method::TwoModules)
+            .is_err()
+    );
+    let mm = initial_genome(Domain::TwoRooms, Method::MmP, 1);
+    mm.validate_for(Domain::TwoRooms, Method::MmD).unwrap();
+    assert!(
+        mm.validate_for(Domain::TwoRooms, Method::ThreeModules)
+            .is_err()
+    );
+    let spg = initial_genome(Domain::LonePatrol, Method::Spg, 1);
+    spg.validate_for(Domain::LonePatrol, Method::Spg).unwrap();
+    assert!(
+        spg.validate_for(Domain::LonePatrol, Method::OneModule)
+            .is_err()
+    );
+}
+
+#[test]
+fn a_partial_group_is_allowed_for_mm_with_null_module() {
+    // MM genome with 1 module plus one extra output (a partial group).
+    let mut v: Value =
+        serde_json::from_str(&initial_genome(Domain::DualTask, Method::MmR, 1).to_json()).unwrap();
+    v["neurons"].as_array_mut().unwrap().push(json!({"id": 60, "kind": "output", "module": null, "role": "weight", "activation": "bipolar_sigmoid"}));
+    let g = parse(&v).unwrap();
+    assert_eq!((g.modules(), g.output_count()), (1, 4));
+    g.validate_for(Domain::DualTask, Method::MmR).unwrap();
+    assert!(g.to_json().contains("\"module\":null"));
+    // Claiming a module for it is wrong.
+    let n = v["neurons"].as_array().unwrap().len() - 1;
+    v["neurons"][n]["module"] = json!(1);
+    assert!(err(&v).contains("partial group"), "{}", err(&v));
+}
+
+#[test]
+fn bad_neurons_are_named() {
+    let mut v = base();
+    v["neurons"][1].as_object_mut().unwrap().remove("name");
+    assert_eq!(
+        err(&v),
+        "genome neuron 1: an input needs a name (x1, y1, x2, y2, z or s)"
+    );
+    let mut v = base();
+    v["neurons"][5]
+        .as_object_mut()
+        .unwrap()
+        .remove("activation");
+    assert_eq!(
+        err(&v),
+        "genome neuron 5: output and hidden neurons need an activation function"
+    );
+    let mut v = base();
+    v["neurons"][0]["kind"] = json!("hidden");
+    v["neurons"][0]["activation"] = json!("abs");
+    assert_eq!(
+        err(&v),
+        "genome has 0 bias neurons (exactly one is required)"
+    );
+    let mut v = base();
+    v["neurons"][2]["name"] = json!("x1");
+    assert_eq!(err(&v), "genome neuron 2: a second input named x1");
+}
+
+#[test]
+fn garbage_never_panics() {
+    let text = base().to_string();
+    for cut in 0..text.len() {
+        let _ = Genome::from_json(&text[..cut], &limits());
+    }
+    for s in [
+        "",
+        "null",
+        "[]",
+        "{}",
+        "{\"modules\":-1,\"neurons\":[],\"links\":[]}",
+        "\u{0}",
+        "{\"modules\":1e400}",
+    ] {
+        assert!(Genome::from_json(s, &limits()).is_err(), "{s:?}");
+    }
+    let mut v = base();
+    v["extra"] = json!(1);
+    assert!(err(&v).contains("unknown field"), "{}", err(&v));
+}

@@ -1,0 +1,129 @@
+//! The wire contract: the embedded descriptor set holds every service,
+//! method and message of proto/mbhyperneat/v1, and genomes survive the
+//! wire form.
+
+use std::collections::BTreeSet;
+
+use common::genome::GenomeLimits;
+use common::sample::sample_genome;
+use common::wire::{self, FILE_DESCRIPTOR_SET, genome_from_wire, genome_to_wire};
+use common::{Domain, Method};
+use prost::Message;
+use prost_types::FileDescriptorSet;
+
+/// Every `service`, `rpc` and `message` declared in the .proto sources, read as text.
+fn declared() -> (BTreeSet<String>, BTreeSet<String>, BTreeSet<String>) {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../proto/mbhyperneat/v1");
+    let (mut services, mut methods, mut messages) =
+        (BTreeSet::new(), BTreeSet::new(), BTreeSet::new());
+    let mut service = String::new();
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let text = std::fs::read_to_string(entry.unwrap().path()).unwrap();
+        for line in text.lines().map(str::trim) {
+            let word = |i: usize| {
+                line.split_whitespace()
+                    .nth(i)
+                    .unwrap()
+                    .trim_end_matches(['{', '('])
+                    .to_string()
+            };
+            if line.starts_with("service ") {
+                service = word(1);
+                services.insert(service.clone());
+            } else if line.starts_with("rpc ") {
+                methods.insert(format!(
+                    "{service}/{}",
+                    line[4..].split('(').next().unwrap().trim()
+                ));
+            } else if line.starts_with("message ") {
+                messages.insert(word(1));
+            }
+        }
+    }
+    (services, methods, messages)
+}
+
+#[test]
+fn descriptor_set_holds_every_declared_service_method_and_message() {
+    let fds = FileDescriptorSet::decode(FILE_DESCRIPTOR_SET).unwrap();
+    let (services, methods, messages) = declared();
+    assert!(services.contains("Control") && services.contains("Work"));
+    assert!(methods.contains("Work/Session") && methods.contains("Control/GetRun"));
+    let mut got_services = BTreeSet::new();
+    let mut got_methods = BTreeSet::new();
+    let mut got_messages = BTreeSet::new();
+    for f in &fds.file {
+        assert_eq!(f.package(), "mbhyperneat.v1");
+        for s in &f.service {
+            got_services.insert(s.name().to_string());
+            for m in &s.method {
+                got_methods.insert(format!("{}/{}", s.name(), m.name()));
+            }
+        }
+        for m in &f.message_type {
+            got_messages.insert(m.name().to_string());
+        }
+    }
+    assert_eq!(got_services, services);
+    assert_eq!(got_methods, methods);
+    assert_eq!(got_messages, messages);
+    // The architecture's RPCs.
+    for rpc in [
+        "CreateExperiment",
+        "ListExperiments",
+        "ListRuns",
+        "GetRun",
+        "WatchRun",
+        "GetChampion",
+        "CancelRun",
+        "ResumeRun",
+        "CancelExperiment",
+        "ListWorkers",
+    ] {
+        assert!(got_methods.contains(&format!("Control/{rpc}")), "{rpc}");
+    }
+}
+
+#[test]
+fn genomes_survive_the_wire_form() {
+    for &d in Domain::ALL {
+        for &m in Method::ALL {
+            let g = sample_genome(d, m, 8, 2);
+            let w = genome_to_wire(&g);
+            let bytes = w.encode_to_vec();
+            let back = wire::v1::Genome::decode(bytes.as_slice()).unwrap();
+            assert_eq!(
+                genome_from_wire(&back, m, &GenomeLimits::default()).unwrap(),
+                g
+            );
+        }
+    }
+}
+
+#[test]
+fn bad_wire_genomes_and_enums_are_errors() {
+    let g = sample_genome(Domain::DualTask, Method::OneModule, 8, 1);
+    let mut w = genome_to_wire(&g);
+    w.neurons[0].kind = 42;
+    assert!(genome_from_wire(&w, Method::OneModule, &GenomeLimits::default()).is_err());
+    let mut w = genome_to_wire(&g);
+    w.links[0].weight = f64::NAN;
+    let e = genome_from_wire(&w, Method::OneModule, &GenomeLimits::default())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("not finite"), "{e}");
+    assert!(wire::domain_from_wire(0, "domain").is_err());
+    assert_eq!(
+        wire::method_from_wire(9, "method").unwrap_err().to_string(),
+        "method: 9 is not a valid method"
+    );
+    assert_eq!(
+        wire::profile_from_wire(2, "profile").unwrap(),
+        common::ProfileKind::Original
+    );
+    // Garbage bytes never panic the decoder.
+    for n in 0..64u8 {
+        let bytes: Vec<u8> = (0..n).map(|i| i.wrapping_mul(37).wrapping_add(n)).collect();
+        let _ = wire::v1::WorkerMessage::decode(bytes.as_slice());
+    }
+}
