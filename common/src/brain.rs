@@ -171,15 +171,15 @@ mod tests {
         let mut brain = b.finish();
         brain.activate(&[0.5]);
         // Pass 1 from h = 0; pass 2 from pass 1's h.
-        let h1 = sig(0.5 * 2.0 + 0.0 * -1.0 + 0.1);
-        let h2 = sig(0.5 * 2.0 + h1 * -1.0 + 0.1);
+        let h1 = sig(0.5 * 2.0 + -0.0 + 0.1);
+        let h2 = sig(0.5 * 2.0 + -h1 + 0.1);
         assert_eq!(
             brain.actions(),
             [sig(h1 * 1.5 + 0.0), sig(-0.2), sig(h1 * -0.5 + 0.3)]
         );
         // State carries over to the next step.
         brain.activate(&[0.5]);
-        let h3 = sig(0.5 * 2.0 + h2 * -1.0 + 0.1);
+        let h3 = sig(0.5 * 2.0 + -h2 + 0.1);
         assert_eq!(brain.actions()[0], sig(h3 * 1.5));
         brain.reset();
         brain.activate(&[0.5]);

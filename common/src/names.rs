@@ -100,6 +100,8 @@ named_enum!(
     }
 );
 
+// Not derived: the macro above serves enums without a default too.
+#[allow(clippy::derivable_impls)]
 impl Default for ProfileKind {
     fn default() -> Self {
         ProfileKind::Corrected

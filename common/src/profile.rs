@@ -151,8 +151,10 @@ pub enum PatrolChoice {
 }
 
 /// pi as the original wrote it for headings and team starts (`spec/domains.md` section 7).
+#[allow(clippy::approx_constant)]
 pub const ORIGINAL_PI_HEADING: f64 = 3.14;
 /// pi as the original wrote it in the pie-slice bearing (`spec/domains.md` section 3).
+#[allow(clippy::approx_constant)]
 pub const ORIGINAL_PI_BEARING: f64 = 3.1415926;
 
 /// One evaluation fidelity profile (`spec/domains.md` section 7): the network
@@ -294,6 +296,8 @@ impl Profile for Corrected {
         if b >= 360.0 {
             b -= 360.0;
         }
+        // The spec's comparisons, kept literally: a NaN bearing falls through to "left".
+        #[allow(clippy::manual_range_contains)]
         if b >= PIE_BOUNDS[0] || b < PIE_BOUNDS[1] {
             0
         } else if b < PIE_BOUNDS[2] {
@@ -406,6 +410,8 @@ impl Profile for Original {
         } else {
             let q = y / x;
             let mut ang = (math::atan(q as f64) / ORIGINAL_PI_BEARING * 180.0) as f32;
+            // Written as in the spec: NaN (not > 0) also adds 180.
+            #[allow(clippy::neg_cmp_op_on_partial_ord)]
             if !(x > 0.0) {
                 ang += 180.0f32;
             }
@@ -460,6 +466,7 @@ impl Profile for Original {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::domain::patrol::OMEGA_NUM;
 
     #[test]
     fn original_substrate_xs_match_the_spec_values() {
@@ -545,10 +552,13 @@ mod tests {
     #[test]
     fn patrol_tau_matches_the_spec_values() {
         assert_eq!(
-            Corrected::patrol_tau(0.033, 6.28, 3.0),
-            0.033 * (6.28 / 3.0)
+            Corrected::patrol_tau(0.033, OMEGA_NUM, 3.0),
+            0.033 * (OMEGA_NUM / 3.0)
         );
-        assert_eq!(Original::patrol_tau(0.033, 6.28, 3.0), 0.06908000260591507);
+        assert_eq!(
+            Original::patrol_tau(0.033, OMEGA_NUM, 3.0),
+            0.06908000260591507
+        );
     }
 
     #[test]

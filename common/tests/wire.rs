@@ -30,10 +30,10 @@ fn declared() -> (BTreeSet<String>, BTreeSet<String>, BTreeSet<String>) {
             if line.starts_with("service ") {
                 service = word(1);
                 services.insert(service.clone());
-            } else if line.starts_with("rpc ") {
+            } else if let Some(rpc) = line.strip_prefix("rpc ") {
                 methods.insert(format!(
                     "{service}/{}",
-                    line[4..].split('(').next().unwrap().trim()
+                    rpc.split('(').next().unwrap().trim()
                 ));
             } else if line.starts_with("message ") {
                 messages.insert(word(1));

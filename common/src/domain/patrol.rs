@@ -13,7 +13,8 @@ use crate::profile::{PatrolChoice, Profile, Scalar};
 pub const RADIUS: f64 = 6.5;
 /// Forward speed (section 2).
 pub const SPEED: f64 = 9.0;
-/// Turn rate omega = 6.28 / 3 rad/s, numerator (section 2).
+/// Turn rate omega = 6.28 / 3 rad/s, numerator (section 2): the original's 2 * 3.14, not tau.
+#[allow(clippy::approx_constant)]
 pub const OMEGA_NUM: f64 = 6.28;
 /// Turn rate omega = 6.28 / 3 rad/s, denominator (section 2).
 pub const OMEGA_DEN: f64 = 3.0;

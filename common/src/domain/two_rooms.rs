@@ -48,6 +48,9 @@ pub const SCORE_DIVISOR: f64 = 16.0;
 pub const BAND: (f64, f64) = (465.0, 716.0);
 
 /// The walls: the two rooms, then the hallway's 16 segments of `hallway.tsv` (section 3b).
+// The hallway values are the spec's exact decimals (f32 values printed in full);
+// they are kept digit for digit so that `grep` finds them in both places.
+#[allow(clippy::excessive_precision)]
 pub const WALLS: [Wall; 26] = [
     Wall::new(106.0, 716.0, 231.0, 716.0),
     Wall::new(277.0, 716.0, 585.0, 716.0),

@@ -1,0 +1,228 @@
+//! The `worker` binary as a person uses it: `eval` prints the evaluation
+//! JSON, the same genome gives identical bits in separate processes, bad
+//! input gives one clear line and a non-zero exit; `fingerprint` and
+//! `bench` work.
+
+use std::process::{Command, Output};
+
+use serde_json::Value;
+
+const WORKER: &str = env!("CARGO_BIN_EXE_worker");
+
+fn golden(name: &str) -> String {
+    format!(
+        "{}/../common/tests/golden/{name}",
+        env!("CARGO_MANIFEST_DIR")
+    )
+}
+
+fn worker(args: &[&str]) -> Output {
+    Command::new(WORKER)
+        .args(args)
+        .output()
+        .expect("run worker")
+}
+
+fn stderr_line(o: &Output) -> String {
+    let s = String::from_utf8_lossy(&o.stderr).to_string();
+    assert_eq!(s.trim_end().lines().count(), 1, "one line of error: {s:?}");
+    s
+}
+
+#[test]
+fn eval_prints_the_evaluation_object() {
+    let g = golden("team_patrol-2M-h1gauss-o5.json");
+    let o = worker(&[
+        "eval",
+        "--genome",
+        &g,
+        "--domain",
+        "team_patrol",
+        "--method",
+        "2M",
+        "--profile",
+        "original",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: Value = serde_json::from_slice(&o.stdout).unwrap();
+    // golden.tsv: 3.1372168680149719 (printed with 17 digits) and robot 0 brain use 894/470.
+    assert_eq!(
+        v["fitness"].as_f64().unwrap(),
+        "3.1372168680149719".parse::<f64>().unwrap()
+    );
+    assert_eq!(v["per_env"].as_array().unwrap().len(), 1);
+    assert_eq!(v["brain_steps"][0], serde_json::json!([894, 470]));
+    assert_eq!(v["robot_steps"], 3 * 1364);
+    assert!(v["collisions"].is_u64());
+    let env = &v["envs"][0];
+    assert_eq!(env["steps"], 1364);
+    assert_eq!(env["robots"].as_array().unwrap().len(), 3);
+    assert_eq!(env["robots"][0]["final_pose"].as_array().unwrap().len(), 3);
+    assert!(env.get("trajectory").is_none());
+}
+
+#[test]
+fn eval_with_trajectory_records_every_step() {
+    let g = golden("dual_task-MT2-init-o13.json");
+    let o = worker(&[
+        "eval",
+        "--genome",
+        &g,
+        "--domain",
+        "dual_task",
+        "--method",
+        "MT",
+        "--trajectory",
+    ]);
+    assert!(o.status.success());
+    let v: Value = serde_json::from_slice(&o.stdout).unwrap();
+    for env in v["envs"].as_array().unwrap() {
+        let t = env["trajectory"].as_array().unwrap();
+        assert_eq!(t.len(), 225);
+        assert_eq!(t[0]["poses"][0].as_array().unwrap().len(), 3);
+    }
+    assert_eq!(v["envs"][1]["trajectory"][0]["brains"][0], 1);
+}
+
+#[test]
+fn the_same_genome_gives_identical_bits_in_two_processes() {
+    for (file, domain, method) in [
+        ("team_patrol-MT2-h1gauss-o59.json", "team_patrol", "MT"),
+        ("two_rooms-2M-init-o7.json", "two_rooms", "2M"),
+        ("lone_patrol-MT3-init-o6.json", "lone_patrol", "MT"),
+    ] {
+        for profile in ["corrected", "original"] {
+            let g = golden(file);
+            let args = [
+                "eval",
+                "--genome",
+                &g,
+                "--domain",
+                domain,
+                "--method",
+                method,
+                "--profile",
+                profile,
+            ];
+            let (a, b) = (worker(&args), worker(&args));
+            assert!(a.status.success() && b.status.success());
+            assert_eq!(a.stdout, b.stdout, "{file} {profile}");
+            // Shortest round-trip decimals: the text pins the bits.
+            let v: Value = serde_json::from_slice(&a.stdout).unwrap();
+            assert!(v["fitness"].as_f64().unwrap() >= 1e-7);
+        }
+    }
+}
+
+#[test]
+fn bad_arguments_give_one_line_and_a_nonzero_exit() {
+    let g = golden("dual_task-1M-init-o0.json");
+    let o = worker(&["eval", "--genome", &g, "--domain", "dual", "--method", "1M"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr_line(&o).contains("unknown domain 'dual'"));
+    let o = worker(&[
+        "eval",
+        "--genome",
+        &g,
+        "--domain",
+        "dual_task",
+        "--method",
+        "4M",
+    ]);
+    assert!(stderr_line(&o).contains("unknown method '4M'"));
+    let o = worker(&["eval", "--genome", &g, "--domain", "dual_task"]);
+    assert!(!o.status.success());
+    assert!(stderr_line(&o).contains("--method"));
+    let o = worker(&[
+        "eval",
+        "--genome",
+        "/nonexistent/genome.json",
+        "--domain",
+        "dual_task",
+        "--method",
+        "1M",
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr_line(&o).contains("cannot read genome file /nonexistent/genome.json"));
+    let o = worker(&[
+        "eval",
+        "--genome",
+        &g,
+        "--domain",
+        "team_patrol",
+        "--method",
+        "1M",
+    ]);
+    assert!(stderr_line(&o).contains("needs [x1 y1 x2 y2 z]"));
+}
+
+#[test]
+fn a_bad_genome_file_gives_one_line() {
+    let dir = std::env::temp_dir().join(format!("worker-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let text = std::fs::read_to_string(golden("dual_task-1M-init-o0.json")).unwrap();
+    let cases = [
+        (
+            "truncated.json",
+            text[..text.len() / 2].to_string(),
+            "genome JSON",
+        ),
+        (
+            "into-input.json",
+            text.replacen("\"target\": 5", "\"target\": 2", 1),
+            "is an input neuron",
+        ),
+        (
+            "binary.json",
+            "\u{1}\u{2}garbage".to_string(),
+            "genome JSON",
+        ),
+    ];
+    for (name, body, want) in cases {
+        let p = dir.join(name);
+        std::fs::write(&p, body).unwrap();
+        let o = worker(&[
+            "eval",
+            "--genome",
+            p.to_str().unwrap(),
+            "--domain",
+            "dual_task",
+            "--method",
+            "1M",
+        ]);
+        assert_eq!(o.status.code(), Some(1), "{name}");
+        let line = stderr_line(&o);
+        assert!(line.contains(want), "{name}: {line}");
+    }
+    std::fs::remove_dir_all(dir).ok();
+}
+
+#[test]
+fn fingerprint_is_stable_across_processes() {
+    let (a, b) = (worker(&["fingerprint"]), worker(&["fingerprint"]));
+    assert!(a.status.success());
+    assert_eq!(a.stdout, b.stdout);
+    let fp = String::from_utf8(a.stdout).unwrap();
+    assert_eq!(fp.trim().len(), 16);
+    assert!(fp.trim().chars().all(|c| c.is_ascii_hexdigit()));
+}
+
+#[test]
+fn bench_prints_figures_per_domain() {
+    let o = worker(&["bench", "--genomes", "2", "--method", "1M,MT", "--json"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rows: Vec<Value> = String::from_utf8(o.stdout)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(rows.len(), 8);
+    for r in &rows {
+        assert!(r["evaluations_per_second"].as_f64().unwrap() > 0.0);
+        assert!(r["ns_per_robot_step"].as_f64().unwrap() > 0.0);
+        let share = r["decode_share"].as_f64().unwrap();
+        assert!((0.0..1.0).contains(&share));
+    }
+    let o = worker(&["bench", "--genomes", "0"]);
+    assert!(!o.status.success());
+}
