@@ -3,40 +3,63 @@
 //! Every exp, sin, cos, atan and atan2 in the evaluation core goes through
 //! this module (`shared/design/architecture.md`, "Rules of the house";
 //! `spec/domains.md` section 1). The goldens were computed with Debian 12's
-//! glibc 2.36, which Rust's `f64::exp` and friends call on Linux; the
-//! alternative is the correctly rounded `core-math` crate, which would make
-//! the bits independent of the platform's libm. Which one is used is decided
-//! here and only here; see the README ("Exactness") for the measurement.
+//! glibc 2.36, which Rust's `f64::exp` and friends call on Linux. The
+//! default is the correctly rounded CORE-MATH library (`core-math` crate,
+//! cargo feature of the same name), which makes the bits independent of the
+//! platform's libm. Measured on this machine: it keeps all 39 goldens and
+//! every `corrected` change detector and gives the same fingerprint as
+//! glibc, though glibc differs from it in the last bit on about 0.1% of
+//! inputs; it costs about 25% of evaluation speed. Which one is used is
+//! decided here and only here; see the README ("Exactness").
 
 /// e^x, as the platform's libm computes it.
 #[inline(always)]
 pub fn exp(x: f64) -> f64 {
+    #[cfg(feature = "core-math")]
+    return core_math::exp(x);
+    #[cfg(not(feature = "core-math"))]
     x.exp()
 }
 
 /// sin(x), as the platform's libm computes it.
 #[inline(always)]
 pub fn sin(x: f64) -> f64 {
+    #[cfg(feature = "core-math")]
+    return core_math::sin(x);
+    #[cfg(not(feature = "core-math"))]
     x.sin()
 }
 
 /// cos(x), as the platform's libm computes it.
 #[inline(always)]
 pub fn cos(x: f64) -> f64 {
+    #[cfg(feature = "core-math")]
+    return core_math::cos(x);
+    #[cfg(not(feature = "core-math"))]
     x.cos()
 }
 
 /// atan(x), as the platform's libm computes it.
 #[inline(always)]
 pub fn atan(x: f64) -> f64 {
+    #[cfg(feature = "core-math")]
+    return core_math::atan(x);
+    #[cfg(not(feature = "core-math"))]
     x.atan()
 }
 
 /// atan2(y, x), as the platform's libm computes it.
 #[inline(always)]
 pub fn atan2(y: f64, x: f64) -> f64 {
+    #[cfg(feature = "core-math")]
+    return core_math::atan2(y, x);
+    #[cfg(not(feature = "core-math"))]
     y.atan2(x)
 }
 
-/// The name of the implementation in use, reported by `worker fingerprint`.
+/// The name of the implementation in use.
+#[cfg(not(feature = "core-math"))]
 pub const IMPLEMENTATION: &str = "platform libm (glibc on Linux)";
+/// The name of the implementation in use.
+#[cfg(feature = "core-math")]
+pub const IMPLEMENTATION: &str = "CORE-MATH (correctly rounded)";
