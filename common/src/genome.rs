@@ -265,7 +265,9 @@ pub enum GenomeError {
 }
 
 /// A CPPN genome. Neurons are kept sorted by id and links by innovation.
-#[derive(Debug, Clone, PartialEq)]
+/// Serde uses the JSON form (and validates on the way in, default limits).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "GenomeJson", into = "GenomeJson")]
 pub struct Genome {
     neurons: Vec<Neuron>,
     links: Vec<Link>,
@@ -700,6 +702,19 @@ impl Genome {
                 })
                 .collect(),
         }
+    }
+}
+
+impl TryFrom<GenomeJson> for Genome {
+    type Error = GenomeError;
+    fn try_from(raw: GenomeJson) -> Result<Genome, GenomeError> {
+        Genome::from_json_form(raw, &GenomeLimits::default())
+    }
+}
+
+impl From<Genome> for GenomeJson {
+    fn from(g: Genome) -> GenomeJson {
+        g.json_form()
     }
 }
 

@@ -1,0 +1,41 @@
+//! Evolves one run in-process and prints a line per generation.
+//!
+//! cargo run --release -p master --example evolve -- DOMAIN METHOD SEED GENERATIONS [STOP_AT]
+
+use common::{Domain, Method, ProfileKind};
+use master::evolve::evolve;
+use master::neat::config::NeatConfig;
+use master::run::Run;
+
+fn main() -> anyhow::Result<()> {
+    let a: Vec<String> = std::env::args().collect();
+    anyhow::ensure!(
+        a.len() >= 5,
+        "usage: evolve DOMAIN METHOD SEED GENERATIONS [STOP_AT]"
+    );
+    let (domain, method): (Domain, Method) = (a[1].parse()?, a[2].parse()?);
+    let (seed, gens): (u64, u32) = (a[3].parse()?, a[4].parse()?);
+    let stop = a.get(5).map(|s| s.parse()).transpose()?;
+    let mut run = Run::new(
+        domain,
+        method,
+        NeatConfig::paper(domain),
+        Run::seed_for(seed, domain, method, 0),
+    )?;
+    let t = std::time::Instant::now();
+    evolve(&mut run, ProfileKind::Corrected, 2, gens, stop, |r| {
+        println!(
+            "gen {:4} champ {:.5} best {:.5} mean {:.5} species {:3} modules {} brains {} evals {} ({:.1}s)",
+            r.generation,
+            r.champion_fitness,
+            r.best_fitness,
+            r.mean_fitness,
+            r.species,
+            r.champion_modules,
+            r.champion_brains_used,
+            r.evaluations,
+            t.elapsed().as_secs_f64()
+        )
+    })?;
+    Ok(())
+}

@@ -1,0 +1,444 @@
+//! Asexual mutation: exactly one operator per offspring (`spec/neat.md` 5.5, section 4).
+//!
+//! Operators work on a [`Draft`] (the genome's neuron and link lists) and
+//! draw from the run's generator in the order of `spec/neat.md` 5.2.
+//! Structural ids come from [`Innovations`]: add node and add link reuse
+//! ids for the same change within a generation; module mutation always
+//! takes fresh ids.
+
+use std::collections::HashMap;
+
+use common::genome::{Activation, Genome, GenomeError, GenomeLimits, Link, Neuron, NeuronKind};
+use common::rng::RunRng;
+use serde::{Deserialize, Serialize};
+
+use super::config::NeatConfig;
+
+/// The weight-mutation schemes' roulette weights (`spec/neat.md` 5.5): jiggle
+/// each link with p 0.5, with p 0.1, one link; reset each link with p 0.1, one link.
+pub const SCHEME_WEIGHTS: [f64; 5] = [0.125, 0.125, 0.125, 0.5, 0.125];
+/// Per-link probability of the first jiggle scheme.
+pub const JIGGLE_MANY: f64 = 0.5;
+/// Per-link probability of the second jiggle scheme and of the reset scheme.
+pub const PER_LINK_FEW: f64 = 0.1;
+/// MM(P) links weigh 1.0 (`spec/evolution.md` section 4).
+pub const MMP_WEIGHT: f64 = 1.0;
+/// Add node's link into the new neuron weighs 1.0 (`spec/neat.md` 5.5).
+pub const SPLIT_IN_WEIGHT: f64 = 1.0;
+/// Outputs per MM module: W, B, P.
+pub const MM_MODULE_WIDTH: usize = 3;
+
+/// Roulette over weights (`spec/neat.md` 5.2): `t = u * sum(w)`, the first i
+/// whose running sum satisfies `t <= cum_i`; an entry of weight 0 is never taken.
+pub fn roulette(rng: &mut RunRng, weights: &[f64]) -> usize {
+    let total: f64 = weights.iter().sum();
+    let t = rng.uniform() * total;
+    let mut cum = 0.0;
+    let mut last = 0;
+    for (i, &w) in weights.iter().enumerate() {
+        if w <= 0.0 {
+            continue;
+        }
+        cum += w;
+        last = i;
+        if t <= cum {
+            return i;
+        }
+    }
+    last
+}
+
+/// The innovation counter (shared by neurons and links) and this
+/// generation's tables for reusing ids of the same structural change.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Innovations {
+    /// The next unused id.
+    pub next: u64,
+    /// Add node, keyed by the split link's id: (neuron, in-link, out-link).
+    #[serde(skip)]
+    nodes: HashMap<u64, (u64, u64, u64)>,
+    /// Add link, keyed by (source, target).
+    #[serde(skip)]
+    links: HashMap<(u32, u32), u64>,
+}
+
+impl Innovations {
+    /// A counter starting at `next`.
+    pub fn new(next: u64) -> Innovations {
+        Innovations {
+            next,
+            ..Innovations::default()
+        }
+    }
+
+    /// Clears both tables (start of step 2).
+    pub fn clear_tables(&mut self) {
+        self.nodes.clear();
+        self.links.clear();
+    }
+
+    /// A fresh id, never shared.
+    pub fn fresh(&mut self) -> u64 {
+        let id = self.next;
+        self.next += 1;
+        id
+    }
+}
+
+fn neuron_id(id: u64) -> u32 {
+    // Ids grow by a few hundred per generation; 2^32 is out of reach.
+    u32::try_from(id).expect("neuron ids fit in u32")
+}
+
+/// A genome being changed: its neurons (by id) and links (by innovation).
+#[derive(Debug, Clone)]
+pub struct Draft {
+    /// Neurons, sorted by id.
+    pub neurons: Vec<Neuron>,
+    /// Links, in ascending innovation order.
+    pub links: Vec<Link>,
+    /// Whether outputs have preference roles (K = 3).
+    pub preference: bool,
+}
+
+impl Draft {
+    /// A copy of a genome.
+    pub fn of(g: &Genome) -> Draft {
+        Draft {
+            neurons: g.neurons().to_vec(),
+            links: g.links().to_vec(),
+            preference: g.module_width() == 3,
+        }
+    }
+
+    /// The finished genome, validated.
+    pub fn finish(mut self) -> Result<Genome, GenomeError> {
+        self.neurons.sort_by_key(|n| n.id);
+        self.links.sort_by_key(|l| l.innovation);
+        Genome::new(
+            self.neurons,
+            self.links,
+            self.preference,
+            &GenomeLimits::default(),
+        )
+    }
+
+    fn has_link(&self, source: u32, target: u32) -> bool {
+        self.links
+            .iter()
+            .any(|l| l.source == source && l.target == target)
+    }
+
+    fn has_neuron(&self, id: u32) -> bool {
+        self.neurons.iter().any(|n| n.id == id)
+    }
+
+    /// Output ids sorted (the position rule's order).
+    pub fn output_ids(&self) -> Vec<u32> {
+        let mut v: Vec<u32> = self
+            .neurons
+            .iter()
+            .filter(|n| n.kind == NeuronKind::Output)
+            .map(|n| n.id)
+            .collect();
+        v.sort_unstable();
+        v
+    }
+
+    /// Hidden neuron count.
+    pub fn hidden(&self) -> usize {
+        self.neurons
+            .iter()
+            .filter(|n| n.kind == NeuronKind::Hidden)
+            .count()
+    }
+}
+
+/// Which module mutation an MM method uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ModuleMutation {
+    /// MM(P): links from the copied module's outputs, weight 1.
+    Previous,
+    /// MM(R): random sources, as many attempts as the copied output's in-degree.
+    Random,
+    /// MM(D): duplicates of the copied outputs' incoming links.
+    Duplicate,
+}
+
+impl ModuleMutation {
+    /// The module mutation of a method, if it has one.
+    pub fn of(method: common::Method) -> Option<ModuleMutation> {
+        use common::Method::*;
+        match method {
+            MmP => Some(ModuleMutation::Previous),
+            MmR => Some(ModuleMutation::Random),
+            MmD => Some(ModuleMutation::Duplicate),
+            _ => None,
+        }
+    }
+}
+
+/// The module-mutation gate (`spec/neat.md` section 4): `H + 1 >= O`.
+pub fn module_gate_open(d: &Draft) -> bool {
+    d.hidden() + 1 >= d.output_ids().len()
+}
+
+/// The operator the roulette picked.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Operator {
+    /// Connection weights.
+    Weights,
+    /// Add link.
+    AddLink,
+    /// Add node.
+    AddNode,
+    /// The method's module mutation.
+    Module,
+}
+
+/// Applies exactly one operator to `d` (`spec/neat.md` 5.5) and returns it.
+pub fn mutate(
+    rng: &mut RunRng,
+    d: &mut Draft,
+    inn: &mut Innovations,
+    cfg: &NeatConfig,
+    mm: Option<ModuleMutation>,
+) -> Operator {
+    let o = &cfg.operators;
+    let module = match mm {
+        Some(_) if module_gate_open(d) => o.module,
+        _ => 0.0,
+    };
+    // [add node, add module, add link, delete link, delete neuron, weights, MM(P), MM(R), MM(D), module deletion]
+    let (mmp, mmr, mmd) = match mm {
+        Some(ModuleMutation::Previous) => (module, 0.0, 0.0),
+        Some(ModuleMutation::Random) => (0.0, module, 0.0),
+        Some(ModuleMutation::Duplicate) => (0.0, 0.0, module),
+        None => (0.0, 0.0, 0.0),
+    };
+    let weights = [
+        o.add_node, 0.0, o.add_link, 0.0, 0.0, o.weights, mmp, mmr, mmd, 0.0,
+    ];
+    match roulette(rng, &weights) {
+        0 => {
+            add_node(rng, d, inn);
+            Operator::AddNode
+        }
+        2 => {
+            if !add_link(rng, d, inn, cfg) {
+                mutate_weights(rng, d, cfg);
+            }
+            Operator::AddLink
+        }
+        6..=8 => {
+            let kind = mm.expect("an MM weight is only set for MM methods");
+            module_mutation(rng, d, inn, kind, cfg.new_link_range);
+            Operator::Module
+        }
+        _ => {
+            mutate_weights(rng, d, cfg);
+            Operator::Weights
+        }
+    }
+}
+
+/// A weight mutation: the scheme roulette, then that scheme's draws (`spec/neat.md` 5.5).
+pub fn mutate_weights(rng: &mut RunRng, d: &mut Draft, cfg: &NeatConfig) {
+    if d.links.is_empty() {
+        return;
+    }
+    let range = cfg.weight_range;
+    let jiggle = |rng: &mut RunRng, w: &mut f64| {
+        *w = (*w + (2.0 * rng.uniform() - 1.0) * cfg.jiggle).clamp(-range, range);
+    };
+    let reset = |rng: &mut RunRng, w: &mut f64| *w = 2.0 * range * rng.uniform() - range;
+    let per_link =
+        |rng: &mut RunRng, d: &mut Draft, p: f64, change: &dyn Fn(&mut RunRng, &mut f64)| {
+            let mut hit = false;
+            for l in d.links.iter_mut() {
+                if rng.uniform() < p {
+                    change(rng, &mut l.weight);
+                    hit = true;
+                }
+            }
+            if !hit {
+                let i = rng.below(d.links.len());
+                change(rng, &mut d.links[i].weight);
+            }
+        };
+    let single = |rng: &mut RunRng, d: &mut Draft, change: &dyn Fn(&mut RunRng, &mut f64)| {
+        let i = rng.below(d.links.len());
+        change(rng, &mut d.links[i].weight);
+    };
+    match roulette(rng, &SCHEME_WEIGHTS) {
+        0 => per_link(rng, d, JIGGLE_MANY, &jiggle),
+        1 => per_link(rng, d, PER_LINK_FEW, &jiggle),
+        2 => single(rng, d, &jiggle),
+        3 => per_link(rng, d, PER_LINK_FEW, &reset),
+        _ => single(rng, d, &reset),
+    }
+}
+
+/// Add node: split a uniformly chosen link, keeping it; source -> h weighs 1,
+/// h -> target the old weight; h's activation is drawn uniformly.
+pub fn add_node(rng: &mut RunRng, d: &mut Draft, inn: &mut Innovations) {
+    if d.links.is_empty() {
+        return;
+    }
+    let old = d.links[rng.below(d.links.len())];
+    let activation = Activation::ALL[roulette(rng, &[1.0; 4])];
+    let reuse = inn
+        .nodes
+        .get(&old.innovation)
+        .copied()
+        .filter(|&(h, _, _)| !d.has_neuron(neuron_id(h)));
+    let (h, lin, lout) = match reuse {
+        Some(ids) => ids,
+        None => {
+            let ids = (inn.fresh(), inn.fresh(), inn.fresh());
+            inn.nodes.entry(old.innovation).or_insert(ids);
+            ids
+        }
+    };
+    let h = neuron_id(h);
+    d.neurons.push(Neuron {
+        id: h,
+        kind: NeuronKind::Hidden,
+        activation: Some(activation),
+        input: None,
+    });
+    d.links.push(Link {
+        innovation: lin,
+        source: old.source,
+        target: h,
+        weight: SPLIT_IN_WEIGHT,
+        enabled: true,
+    });
+    d.links.push(Link {
+        innovation: lout,
+        source: h,
+        target: old.target,
+        weight: old.weight,
+        enabled: true,
+    });
+    d.neurons.sort_by_key(|n| n.id);
+}
+
+/// Add link: up to `add_link_attempts` (source, target) draws; the first new
+/// pair gets a link of fresh weight. Returns false when every attempt failed.
+pub fn add_link(rng: &mut RunRng, d: &mut Draft, inn: &mut Innovations, cfg: &NeatConfig) -> bool {
+    let targets: Vec<u32> = d
+        .neurons
+        .iter()
+        .filter(|n| matches!(n.kind, NeuronKind::Output | NeuronKind::Hidden))
+        .map(|n| n.id)
+        .collect();
+    if targets.is_empty() {
+        return false;
+    }
+    for _ in 0..cfg.add_link_attempts {
+        let source = d.neurons[rng.below(d.neurons.len())].id;
+        let target = targets[rng.below(targets.len())];
+        if d.has_link(source, target) {
+            continue;
+        }
+        let innovation = *inn.links.entry((source, target)).or_insert_with(|| {
+            let id = inn.next;
+            inn.next += 1;
+            id
+        });
+        let weight = 2.0 * cfg.new_link_range * rng.uniform() - cfg.new_link_range;
+        d.links.push(Link {
+            innovation,
+            source,
+            target,
+            weight,
+            enabled: true,
+        });
+        return true;
+    }
+    false
+}
+
+/// Module mutation (`spec/neat.md` section 4): copies a random whole module
+/// into new W, B, P outputs with fresh ids (neuron, then its links, per role).
+/// MM(R)'s weights are `u * (2 * new_link_range) - new_link_range`.
+pub fn module_mutation(
+    rng: &mut RunRng,
+    d: &mut Draft,
+    inn: &mut Innovations,
+    kind: ModuleMutation,
+    new_link_range: f64,
+) {
+    let outputs = d.output_ids();
+    let modules = outputs.len() / MM_MODULE_WIDTH;
+    if modules == 0 {
+        return;
+    }
+    let m = rng.below(modules);
+    // MM(R)'s source list: bias, inputs, old outputs by id, hidden by id, then new outputs.
+    let by_kind = |k: NeuronKind| d.neurons.iter().filter(move |n| n.kind == k).map(|n| n.id);
+    let mut sources: Vec<u32> = by_kind(NeuronKind::Bias)
+        .chain(by_kind(NeuronKind::Input))
+        .chain(outputs.iter().copied())
+        .chain(by_kind(NeuronKind::Hidden))
+        .collect();
+    for &copied in &outputs[m * MM_MODULE_WIDTH..(m + 1) * MM_MODULE_WIDTH] {
+        let new = neuron_id(inn.fresh());
+        d.neurons.push(Neuron {
+            id: new,
+            kind: NeuronKind::Output,
+            activation: Some(Activation::BipolarSigmoid),
+            input: None,
+        });
+        sources.push(new);
+        match kind {
+            ModuleMutation::Previous => {
+                let innovation = inn.fresh();
+                d.links.push(Link {
+                    innovation,
+                    source: copied,
+                    target: new,
+                    weight: MMP_WEIGHT,
+                    enabled: true,
+                });
+            }
+            ModuleMutation::Random => {
+                let n = d.links.iter().filter(|l| l.target == copied).count();
+                for _ in 0..n {
+                    let source = sources[rng.below(sources.len())];
+                    let weight = rng.uniform() * (2.0 * new_link_range) - new_link_range;
+                    if !d.has_link(source, new) {
+                        let innovation = inn.fresh();
+                        d.links.push(Link {
+                            innovation,
+                            source,
+                            target: new,
+                            weight,
+                            enabled: true,
+                        });
+                    }
+                }
+            }
+            ModuleMutation::Duplicate => {
+                let incoming: Vec<Link> = d
+                    .links
+                    .iter()
+                    .filter(|l| l.target == copied)
+                    .copied()
+                    .collect();
+                for l in incoming {
+                    let innovation = inn.fresh();
+                    d.links.push(Link {
+                        innovation,
+                        source: l.source,
+                        target: new,
+                        weight: l.weight,
+                        enabled: true,
+                    });
+                }
+            }
+        }
+    }
+    d.neurons.sort_by_key(|n| n.id);
+}

@@ -1,0 +1,592 @@
+//! The population and one NEAT generation, step by step as `spec/neat.md` 5.4 says.
+//!
+//! With this project's departures (`spec/neat.md`, last list): one
+//! generator, species walked in ascending id, stable member sorts,
+//! population roulette over selectable genomes only, stagnation flags
+//! cleared on improvement, crossover copies genes and keeps all of parent
+//! 1's outputs, and the population kept at exactly N (largest-remainder
+//! targets, `S = T - E - A`).
+
+use std::collections::HashMap;
+
+use common::genome::{Genome, GenomeError};
+use common::rng::RunRng;
+use common::sample::{InitialIds, initial_genome_with};
+use common::{Domain, Method};
+use serde::{Deserialize, Serialize};
+
+use super::config::NeatConfig;
+use super::crossover::crossover;
+use super::mutate::{Draft, Innovations, ModuleMutation, mutate};
+use super::speciate::{Species, distance, round_half_even};
+
+/// What an evaluation tells evolution about one genome.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EvalResult {
+    /// Fitness, finite and at least 1e-7.
+    pub fitness: f64,
+    /// Per robot, steps each brain acted (for brain-use statistics).
+    pub brain_steps: Vec<Vec<u64>>,
+}
+
+impl EvalResult {
+    /// Brains that acted in at least one step, over all robots.
+    pub fn brains_used(&self) -> usize {
+        let n = self.brain_steps.iter().map(Vec::len).max().unwrap_or(0);
+        (0..n)
+            .filter(|&b| {
+                self.brain_steps
+                    .iter()
+                    .any(|r| r.get(b).is_some_and(|&s| s > 0))
+            })
+            .count()
+    }
+}
+
+/// One genome of the population.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Individual {
+    /// Genome id, unique within the run.
+    pub id: u64,
+    /// The CPPN genome.
+    pub genome: Genome,
+    /// Generations survived.
+    pub age: u32,
+    /// The species it is in.
+    pub species: u64,
+    /// Species of its parents when it was created (None: initial, or asexual's second).
+    pub parent_species: [Option<u64>; 2],
+    /// Its evaluation; None until evaluated. Elites keep theirs (same genome, same bits).
+    pub result: Option<EvalResult>,
+}
+
+impl Individual {
+    /// The fitness (0 before evaluation).
+    pub fn fitness(&self) -> f64 {
+        self.result.as_ref().map_or(0.0, |r| r.fitness)
+    }
+}
+
+/// Why reproduction failed: an operator produced an invalid genome (a bug, never input).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("offspring {id} is invalid: {source}")]
+pub struct ReproductionError {
+    /// The offspring's genome id.
+    pub id: u64,
+    /// What validation said.
+    pub source: GenomeError,
+}
+
+/// The population list, the species table and the speciation state.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Population {
+    /// The population list.
+    pub individuals: Vec<Individual>,
+    /// The species table, in ascending id.
+    pub species: Vec<Species>,
+    /// Compatibility threshold.
+    pub threshold: f64,
+    /// The threshold step.
+    pub delta: f64,
+    /// Whether a threshold adjustment phase is running.
+    pub adjusting: bool,
+    /// Mean complexity (neurons + links) of the last statistics pass.
+    pub complexity: f32,
+    /// The complexity reference for re-speciation.
+    pub complexity_ref: f32,
+    /// Innovation counter (shared by neurons and links).
+    pub innovations: Innovations,
+    /// Next genome id.
+    pub next_genome: u64,
+    /// Next species id.
+    pub next_species: u64,
+}
+
+/// (E, A, S) of a species with target T and `members` members: elites
+/// `min(members, floor(0.2 T))` (1 if that is 0 while T > 1), asexual
+/// `max(1, round((T - E) * 0.5))`, sexual `T - E - A`; nothing for T = 0.
+pub fn offspring_counts(t: usize, members: usize, cfg: &NeatConfig) -> (usize, usize, usize) {
+    if t == 0 {
+        return (0, 0, 0);
+    }
+    let mut e = members.min((cfg.elitism * t as f64).floor() as usize);
+    if e == 0 && t > 1 {
+        e = 1;
+    }
+    let a = round_half_even((t - e) as f64 * cfg.asexual).max(1);
+    (e, a, t - e - a)
+}
+
+/// Largest-remainder apportionment of `n` over weights (`spec/neat.md`,
+/// departures): floors, then +1 to the largest fractional parts, ties in order.
+pub fn apportion(weights: &[f64], n: usize) -> Vec<usize> {
+    let total: f64 = weights.iter().sum();
+    let raw: Vec<f64> = weights.iter().map(|w| w / total * n as f64).collect();
+    let mut t: Vec<usize> = raw.iter().map(|r| r.floor() as usize).collect();
+    let given: usize = t.iter().sum();
+    let mut order: Vec<usize> = (0..weights.len()).collect();
+    order.sort_by(|&a, &b| (raw[b] - raw[b].floor()).total_cmp(&(raw[a] - raw[a].floor())));
+    for &i in order.iter().take(n.saturating_sub(given)) {
+        t[i] += 1;
+    }
+    t
+}
+
+/// Where a genome looks for its species: its parent species 1 and 2 (those
+/// in the table), then every other species in table order.
+fn search_order(species: &[Species], parents: &[Option<u64>; 2]) -> Vec<usize> {
+    let mut order: Vec<usize> = parents
+        .iter()
+        .flatten()
+        .filter_map(|p| species.binary_search_by_key(p, |s| s.id).ok())
+        .collect();
+    order.dedup();
+    let first = order.clone();
+    order.extend((0..species.len()).filter(|k| !first.contains(k)));
+    order
+}
+
+impl Population {
+    /// N initial genomes (`spec/neat.md` 5.3), ids 0..N-1, not yet evaluated.
+    pub fn initial(
+        rng: &mut RunRng,
+        cfg: &NeatConfig,
+        domain: Domain,
+        method: Method,
+    ) -> Population {
+        let modules = method.initial_modules(domain);
+        let individuals = (0..cfg.population as u64)
+            .map(|id| Individual {
+                id,
+                genome: initial_genome_with(rng, domain, method, modules),
+                age: 0,
+                species: 0,
+                parent_species: [None, None],
+                result: None,
+            })
+            .collect();
+        Population {
+            individuals,
+            species: Vec::new(),
+            threshold: cfg.initial_threshold,
+            delta: 0.0,
+            adjusting: false,
+            complexity: 0.0,
+            complexity_ref: 0.0,
+            innovations: Innovations::new(InitialIds::new(domain, method, modules).next_innovation),
+            next_genome: cfg.population as u64,
+            next_species: 0,
+        }
+    }
+
+    fn index(&self) -> HashMap<u64, usize> {
+        self.individuals
+            .iter()
+            .enumerate()
+            .map(|(i, x)| (x.id, i))
+            .collect()
+    }
+
+    /// Initialisation after generation 0 is evaluated: speciate in list
+    /// order, statistics and targets, and the complexity reference.
+    pub fn initialise(&mut self, rng: &mut RunRng, cfg: &NeatConfig) {
+        let index = self.index();
+        for i in 0..self.individuals.len() {
+            self.speciate(i, &index, cfg);
+        }
+        self.statistics(rng, cfg);
+        self.complexity_ref = self.complexity;
+    }
+
+    /// Places individual i in the first compatible species (its parent
+    /// species first), or founds a new one. `index` maps genome ids to list
+    /// positions (at least those of the representatives).
+    fn speciate(&mut self, i: usize, index: &HashMap<u64, usize>, cfg: &NeatConfig) {
+        let ind = &self.individuals[i];
+        for k in search_order(&self.species, &ind.parent_species) {
+            let rep = &self.individuals[index[&self.species[k].members[0]]].genome;
+            if distance(&ind.genome, rep, cfg) < self.threshold {
+                let id = ind.id;
+                self.species[k].members.push(id);
+                self.individuals[i].species = self.species[k].id;
+                return;
+            }
+        }
+        let sid = self.next_species;
+        self.next_species += 1;
+        self.individuals[i].species = sid;
+        self.species
+            .push(Species::founded(sid, self.individuals[i].id));
+    }
+
+    /// Step 8: sort members, champion, stagnation and pardon, means, targets, elites, complexity.
+    pub fn statistics(&mut self, rng: &mut RunRng, cfg: &NeatConfig) {
+        let index = self.index();
+        let fit = |id: &u64| self.individuals[index[id]].fitness();
+        let age = |id: &u64| self.individuals[index[id]].age;
+        for s in self.species.iter_mut() {
+            // Stable: ties in (fitness, age) keep their previous order.
+            s.members
+                .sort_by(|a, b| fit(b).total_cmp(&fit(a)).then(age(a).cmp(&age(b))));
+        }
+        let champion = self.champion_fitness();
+        let mut stagnation_seen = false;
+        for s in self.species.iter_mut() {
+            let top = fit(&s.members[0]);
+            if top > s.best_fitness {
+                s.best_fitness = top;
+                s.last_improvement = s.age;
+                s.stagnant = false;
+            } else if s.age - s.last_improvement > cfg.stagnation_age {
+                s.stagnant = true;
+                stagnation_seen = true;
+            }
+        }
+        if stagnation_seen {
+            let champs: Vec<usize> = (0..self.species.len())
+                .filter(|&k| fit(&self.species[k].members[0]) == champion)
+                .collect();
+            let pardon = match champs.as_slice() {
+                [one] if self.species[*one].stagnant => Some(*one),
+                [_, _, ..] if champs.iter().all(|&k| self.species[k].stagnant) => {
+                    Some(champs[rng.below(champs.len())])
+                }
+                _ => None,
+            };
+            if let Some(k) = pardon {
+                let s = &mut self.species[k];
+                s.stagnant = false;
+                s.last_improvement = s.age;
+            }
+        }
+        let means: Vec<f64> = self
+            .species
+            .iter()
+            .map(|s| {
+                let total: f64 = s.members.iter().map(fit).sum();
+                let mean = total / s.members.len() as f64;
+                if s.stagnant {
+                    mean * cfg.stagnation_penalty
+                } else {
+                    mean
+                }
+            })
+            .collect();
+        let targets = apportion(&means, cfg.population);
+        for (s, t) in self.species.iter_mut().zip(targets) {
+            s.target = t;
+            s.elites = offspring_counts(t, s.members.len(), cfg).0;
+        }
+        let size: u64 = self
+            .individuals
+            .iter()
+            .map(|x| (x.genome.neurons().len() + x.genome.links().len()) as u64)
+            .sum();
+        self.complexity = size as f32 / self.individuals.len() as f32;
+    }
+
+    /// The champion's fitness: the highest Members[0] fitness.
+    fn champion_fitness(&self) -> f64 {
+        let index = self.index();
+        self.species
+            .iter()
+            .map(|s| self.individuals[index[&s.members[0]]].fitness())
+            .fold(f64::NEG_INFINITY, f64::max)
+    }
+
+    /// The champion: Members[0] of the first species (ascending id) whose
+    /// Members[0] has strictly the highest fitness.
+    pub fn champion(&self) -> &Individual {
+        let index = self.index();
+        let mut best: Option<&Individual> = None;
+        for s in &self.species {
+            let m = &self.individuals[index[&s.members[0]]];
+            if best.is_none_or(|b| m.fitness() > b.fitness()) {
+                best = Some(m);
+            }
+        }
+        best.expect("a population has at least one species")
+    }
+
+    /// Rebuilds the population list as species in table order, members in member order.
+    fn rebuild_list(&mut self) {
+        let mut by_id: HashMap<u64, Individual> =
+            self.individuals.drain(..).map(|x| (x.id, x)).collect();
+        for s in &self.species {
+            for id in &s.members {
+                if let Some(x) = by_id.remove(id) {
+                    self.individuals.push(x);
+                }
+            }
+        }
+    }
+
+    /// Steps 1 to 6 of a generation: the next population, elites (with their
+    /// cached evaluations) followed by unevaluated offspring.
+    pub fn reproduce(
+        &mut self,
+        rng: &mut RunRng,
+        cfg: &NeatConfig,
+        method: Method,
+    ) -> Result<(), ReproductionError> {
+        let mm = ModuleMutation::of(method);
+        // 1. Eliminate species whose target is 0.
+        let before = self.species.len();
+        self.species.retain(|s| s.target > 0);
+        if self.species.len() != before {
+            self.rebuild_list();
+            self.statistics(rng, cfg);
+        }
+        let index = self.index();
+        let fit = |id: u64| self.individuals[index[&id]].fitness();
+        let selectable =
+            |s: &Species| round_half_even(s.members.len() as f64 * cfg.selection).max(1);
+        let species_roulette = |rng: &mut RunRng, s: &Species| -> u64 {
+            let top = &s.members[..selectable(s)];
+            let total: f64 = top.iter().map(|&m| fit(m)).sum();
+            let t = rng.uniform() * total;
+            let mut cum = 0.0;
+            for &m in top {
+                cum += fit(m);
+                if t <= cum {
+                    return m;
+                }
+            }
+            top[top.len() - 1]
+        };
+        let pool: Vec<u64> = self
+            .species
+            .iter()
+            .flat_map(|s| s.members[..selectable(s)].iter().copied())
+            .collect();
+        let population_roulette = |rng: &mut RunRng| -> u64 {
+            let total: f64 = pool.iter().map(|&m| fit(m)).sum();
+            let t = rng.uniform() * total;
+            let mut cum = 0.0;
+            for &m in &pool {
+                cum += fit(m);
+                if t <= cum {
+                    return m;
+                }
+            }
+            pool[pool.len() - 1]
+        };
+        let second = |rng: &mut RunRng, p1: u64, draw: &dyn Fn(&mut RunRng) -> u64| -> u64 {
+            let mut p2 = draw(rng);
+            for _ in 1..cfg.parent_attempts {
+                if p2 != p1 {
+                    break;
+                }
+                p2 = draw(rng);
+            }
+            p2
+        };
+
+        // 2. Asexual offspring.
+        self.innovations.clear_tables();
+        let mut offspring: Vec<Individual> = Vec::new();
+        let mut next_genome = self.next_genome;
+        let asexual = |rng: &mut RunRng,
+                       inn: &mut Innovations,
+                       next: &mut u64,
+                       parent: u64,
+                       out: &mut Vec<Individual>| {
+            let p = &self.individuals[index[&parent]];
+            let mut d = Draft::of(&p.genome);
+            mutate(rng, &mut d, inn, cfg, mm);
+            let id = *next;
+            *next += 1;
+            let genome = d
+                .finish()
+                .map_err(|source| ReproductionError { id, source })?;
+            out.push(Individual {
+                id,
+                genome,
+                age: 0,
+                species: 0,
+                parent_species: [Some(p.species), None],
+                result: None,
+            });
+            Ok::<(), ReproductionError>(())
+        };
+        let mut inn = std::mem::take(&mut self.innovations);
+        for s in &self.species {
+            let (_, a, _) = offspring_counts(s.target, s.members.len(), cfg);
+            for _ in 0..a {
+                let parent = species_roulette(rng, s);
+                asexual(rng, &mut inn, &mut next_genome, parent, &mut offspring)?;
+            }
+        }
+        // 3. Sexual offspring.
+        for s in &self.species {
+            let (_, _, sexual) = offspring_counts(s.target, s.members.len(), cfg);
+            for _ in 0..sexual {
+                let (p1, p2) = if rng.uniform() < cfg.interspecies {
+                    let p1 = if s.members.len() == 1 {
+                        s.members[0]
+                    } else {
+                        species_roulette(rng, s)
+                    };
+                    (p1, second(rng, p1, &population_roulette))
+                } else {
+                    match s.members.len() {
+                        1 => (s.members[0], s.members[0]),
+                        2 => (s.members[0], s.members[1]),
+                        _ => {
+                            let p1 = species_roulette(rng, s);
+                            (
+                                p1,
+                                second(rng, p1, &|rng: &mut RunRng| species_roulette(rng, s)),
+                            )
+                        }
+                    }
+                };
+                if p1 == p2 {
+                    asexual(rng, &mut inn, &mut next_genome, p1, &mut offspring)?;
+                    continue;
+                }
+                let (a, b) = (&self.individuals[index[&p1]], &self.individuals[index[&p2]]);
+                let id = next_genome;
+                next_genome += 1;
+                let genome = crossover(
+                    rng,
+                    &a.genome,
+                    a.fitness(),
+                    &b.genome,
+                    b.fitness(),
+                    cfg.combine_disjoint_excess,
+                )
+                .map_err(|source| ReproductionError { id, source })?;
+                offspring.push(Individual {
+                    id,
+                    genome,
+                    age: 0,
+                    species: 0,
+                    parent_species: [Some(a.species), Some(b.species)],
+                    result: None,
+                });
+            }
+        }
+        self.innovations = inn;
+        self.next_genome = next_genome;
+        // 4. Trim to elites.
+        self.species.retain(|s| s.elites > 0);
+        for s in self.species.iter_mut() {
+            s.members.truncate(s.elites);
+        }
+        self.rebuild_list();
+        // 5. Add the offspring, speciating each (the list only grows here).
+        let mut index = self.index();
+        for o in offspring {
+            index.insert(o.id, self.individuals.len());
+            self.individuals.push(o);
+            self.speciate(self.individuals.len() - 1, &index, cfg);
+        }
+        // 6. Threshold adjustment.
+        self.adjust_threshold(cfg);
+        Ok(())
+    }
+
+    /// Step 6: move the threshold towards the target species count, or
+    /// re-speciate when the complexity drifted.
+    fn adjust_threshold(&mut self, cfg: &NeatConfig) {
+        let count = self.species.len();
+        let step = cfg
+            .min_threshold_delta
+            .max(cfg.threshold_delta_fraction * self.threshold);
+        if count < cfg.target_species_min {
+            if self.adjusting {
+                self.delta *= if self.delta < 0.0 {
+                    cfg.threshold_delta_growth
+                } else {
+                    cfg.threshold_delta_reversal
+                };
+            } else {
+                self.adjusting = true;
+                self.delta = -step;
+            }
+            self.threshold = cfg.min_threshold.max(self.threshold + self.delta);
+            self.respeciate(cfg);
+        } else if count > cfg.target_species_max {
+            if self.adjusting {
+                self.delta *= if self.delta > 0.0 {
+                    cfg.threshold_delta_growth
+                } else {
+                    cfg.threshold_delta_reversal
+                };
+            } else {
+                self.adjusting = true;
+                self.delta = step;
+            }
+            self.threshold += self.delta;
+            self.respeciate(cfg);
+        } else {
+            self.adjusting = false;
+            let drift =
+                (self.complexity - self.complexity_ref).abs() as f64 / self.complexity_ref as f64;
+            if drift > cfg.complexity_tolerance {
+                self.respeciate(cfg);
+                self.complexity_ref = self.complexity;
+            }
+        }
+    }
+
+    /// Re-assigns every genome, in list order, into a new table.
+    fn respeciate(&mut self, cfg: &NeatConfig) {
+        let old: HashMap<u64, Species> = self.species.drain(..).map(|s| (s.id, s)).collect();
+        let index = self.index();
+        for i in 0..self.individuals.len() {
+            let mut placed = false;
+            for k in search_order(&self.species, &self.individuals[i].parent_species) {
+                let rep = &self.individuals[index[&self.species[k].members[0]]].genome;
+                if distance(&self.individuals[i].genome, rep, cfg) < self.threshold {
+                    self.species[k].members.push(self.individuals[i].id);
+                    self.individuals[i].species = self.species[k].id;
+                    placed = true;
+                    break;
+                }
+            }
+            if placed {
+                continue;
+            }
+            let current = self.individuals[i].species;
+            let id = self.individuals[i].id;
+            let new = match (
+                old.get(&current),
+                self.species.binary_search_by_key(&current, |s| s.id),
+            ) {
+                (Some(s), Err(_)) => Species {
+                    members: vec![id],
+                    ..s.clone()
+                },
+                _ => {
+                    let sid = self.next_species;
+                    self.next_species += 1;
+                    Species::founded(sid, id)
+                }
+            };
+            self.individuals[i].species = new.id;
+            let at = self.species.partition_point(|s| s.id < new.id);
+            self.species.insert(at, new);
+        }
+    }
+
+    /// Step 9: genome and species ages + 1.
+    pub fn age(&mut self) {
+        for x in self.individuals.iter_mut() {
+            x.age += 1;
+        }
+        for s in self.species.iter_mut() {
+            s.age += 1;
+        }
+    }
+
+    /// Mean fitness of the population list.
+    pub fn mean_fitness(&self) -> f64 {
+        self.individuals
+            .iter()
+            .map(Individual::fitness)
+            .sum::<f64>()
+            / self.individuals.len() as f64
+    }
+}

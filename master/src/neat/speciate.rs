@@ -1,0 +1,142 @@
+//! Compatibility distance and species (`spec/neat.md` 5.7).
+
+use common::genome::Genome;
+use serde::{Deserialize, Serialize};
+
+use super::config::NeatConfig;
+
+/// The compatibility distance: link lists compared by innovation id from the
+/// highest down; each unmatched gene adds its coefficient (excess above the
+/// other genome's highest id, disjoint otherwise; both 1.0 in the paper) and
+/// each matched pair `weight_coefficient * |dw|`, in that order; when one
+/// list runs out, the rest of the other (below the first's lowest id, so
+/// disjoint) is added in a single addition. Nothing is normalised.
+pub fn distance(a: &Genome, b: &Genome, cfg: &NeatConfig) -> f64 {
+    let (a, b) = (a.links(), b.links());
+    let top = |l: &[common::genome::Link]| l.last().map_or(0, |x| x.innovation);
+    let (top_a, top_b) = (top(a), top(b));
+    let unmatched = |id: u64, other_top: u64| {
+        if id > other_top {
+            cfg.excess_coefficient
+        } else {
+            cfg.disjoint_coefficient
+        }
+    };
+    let (mut i, mut j) = (a.len(), b.len());
+    let mut d = 0.0;
+    loop {
+        match (i, j) {
+            (0, 0) => return d,
+            (0, rest) | (rest, 0) => return d + rest as f64 * cfg.disjoint_coefficient,
+            _ => {}
+        }
+        let (x, y) = (&a[i - 1], &b[j - 1]);
+        if x.innovation == y.innovation {
+            d += cfg.weight_coefficient * (x.weight - y.weight).abs();
+            i -= 1;
+            j -= 1;
+        } else if x.innovation > y.innovation {
+            d += unmatched(x.innovation, top_b);
+            i -= 1;
+        } else {
+            d += unmatched(y.innovation, top_a);
+            j -= 1;
+        }
+    }
+}
+
+/// One species of the table.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Species {
+    /// Unique id; the table is walked in ascending id.
+    pub id: u64,
+    /// Generations since the species was created.
+    pub age: u32,
+    /// The age at which its best member last improved on `best_fitness`.
+    pub last_improvement: u32,
+    /// The best Members[0] fitness it ever had.
+    pub best_fitness: f64,
+    /// Flagged for stagnation (its mean fitness is penalised).
+    pub stagnant: bool,
+    /// Member genome ids in member order; Members[0] is the representative.
+    pub members: Vec<u64>,
+    /// Target size T of the last statistics pass.
+    pub target: usize,
+    /// Elites E of the last statistics pass.
+    pub elites: usize,
+}
+
+impl Species {
+    /// A new species founded by genome `first` (age 0, best 0, not flagged).
+    pub fn founded(id: u64, first: u64) -> Species {
+        Species {
+            id,
+            age: 0,
+            last_improvement: 0,
+            best_fitness: 0.0,
+            stagnant: false,
+            members: vec![first],
+            target: 0,
+            elites: 0,
+        }
+    }
+}
+
+/// `.NET Math.Round`: half to even (`spec/neat.md` 5.1).
+pub fn round_half_even(x: f64) -> usize {
+    x.round_ties_even().max(0.0) as usize
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use common::genome::{GenomeLimits, Link};
+    use common::sample::initial_genome;
+    use common::{Domain, Method};
+
+    fn with(g: &Genome, links: Vec<Link>) -> Genome {
+        Genome::new(g.neurons().to_vec(), links, false, &GenomeLimits::default()).unwrap()
+    }
+
+    #[test]
+    fn distance_counts_unmatched_genes_and_weight_differences() {
+        let cfg = NeatConfig::default();
+        let g = initial_genome(Domain::DualTask, Method::OneModule, 1);
+        assert_eq!(distance(&g, &g, &cfg), 0.0);
+        let mut l = g.links().to_vec();
+        l[0].weight += 1.0;
+        let h = with(&g, l.clone());
+        assert_eq!(
+            distance(&g, &h, &cfg),
+            0.1 * (g.links()[0].weight - l[0].weight).abs()
+        );
+        // Drop three links from one: three unmatched genes.
+        let k = with(&g, g.links()[3..].to_vec());
+        assert_eq!(distance(&g, &k, &cfg), 3.0);
+        assert_eq!(distance(&k, &g, &cfg), 3.0);
+        // An excess gene beyond the other's highest id.
+        let mut m = g.links().to_vec();
+        m.push(Link {
+            innovation: 500,
+            source: 1,
+            target: 6,
+            weight: 0.1,
+            enabled: true,
+        });
+        let m = with(
+            &g,
+            m.into_iter()
+                .filter(|x| !(x.source == 1 && x.target == 6 && x.innovation != 500))
+                .collect(),
+        );
+        assert_eq!(distance(&g, &m, &cfg), 2.0);
+    }
+
+    #[test]
+    fn round_is_half_to_even() {
+        assert_eq!(
+            [0.5, 1.5, 2.5, 3.5, 2.4, 2.6].map(round_half_even),
+            [0, 2, 2, 4, 2, 3]
+        );
+    }
+}

@@ -1,0 +1,291 @@
+//! One run's state machine: evaluate a generation, reproduce, checkpoint.
+//!
+//! A [`Run`] owns its population and its generator. The caller evaluates
+//! [`Run::pending`] (in any order, on any workers) and hands the results
+//! back in pending order to [`Run::next_generation`], which completes the
+//! generation (statistics, ages, the log record) and reproduces the next
+//! one. Elites keep their cached evaluation (same genome, same bits), so
+//! only offspring are pending. [`Run::checkpoint`] is the complete state
+//! between generations; [`Run::restore`] continues it identically.
+
+use common::evaluate::MIN_FITNESS;
+use common::genome::Genome;
+use common::rng::{RngState, RunRng, run_seed};
+use common::{Domain, Method};
+use serde::{Deserialize, Serialize};
+
+use crate::neat::config::{ConfigError, NeatConfig};
+use crate::neat::population::{EvalResult, Population, ReproductionError};
+
+/// Version of the checkpoint format.
+pub const CHECKPOINT_VERSION: u32 = 1;
+
+/// What can go wrong with a run.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RunError {
+    /// The configuration is invalid.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// The wrong number of results.
+    #[error("expected {expected} evaluation results for generation {generation}, got {got}")]
+    ResultCount {
+        expected: usize,
+        got: usize,
+        generation: u32,
+    },
+    /// A fitness that evaluation can never produce.
+    #[error(
+        "evaluation result {index} of generation {generation} has fitness {fitness}, not a finite number >= 1e-7"
+    )]
+    BadFitness {
+        index: usize,
+        fitness: f64,
+        generation: u32,
+    },
+    /// An operator produced an invalid genome (a bug).
+    #[error(transparent)]
+    Reproduction(#[from] ReproductionError),
+    /// A checkpoint of another format version.
+    #[error(
+        "checkpoint format version {found} is not supported (this build reads version {expected})"
+    )]
+    CheckpointVersion { found: u32, expected: u32 },
+    /// The checkpoint does not parse.
+    #[error("checkpoint: {0}")]
+    CheckpointData(String),
+}
+
+/// What one generation produced (the log line, plus the champion).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GenerationRecord {
+    /// Generation number, from 1.
+    pub generation: u32,
+    /// This generation's champion fitness.
+    pub champion_fitness: f64,
+    /// The best champion fitness so far (running maximum from 0).
+    pub best_fitness: f64,
+    /// Mean fitness of the population.
+    pub mean_fitness: f64,
+    /// Species after the statistics pass.
+    pub species: usize,
+    /// The champion's whole modules, floor(O / K).
+    pub champion_modules: usize,
+    /// Brains the champion used in at least one step.
+    pub champion_brains_used: usize,
+    /// Evaluations done for this generation (elites' cached results excluded).
+    pub evaluations: usize,
+    /// The champion's genome id.
+    pub champion_id: u64,
+    /// The champion genome.
+    pub champion: Genome,
+    /// The champion's evaluation result.
+    pub champion_result: EvalResult,
+}
+
+/// The complete state between generations.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Checkpoint {
+    /// Format version.
+    pub version: u32,
+    /// Domain.
+    pub domain: Domain,
+    /// Method.
+    pub method: Method,
+    /// Parameters.
+    pub config: NeatConfig,
+    /// Generations completed.
+    pub generation: u32,
+    /// Whether generation 0 has been evaluated and speciated.
+    pub initialised: bool,
+    /// The running best champion fitness.
+    pub best_fitness: f64,
+    /// The generator.
+    pub rng: RngState,
+    /// Population, species, threshold, counters.
+    pub population: Population,
+}
+
+/// One evolutionary run.
+#[derive(Debug, Clone)]
+pub struct Run {
+    domain: Domain,
+    method: Method,
+    config: NeatConfig,
+    rng: RunRng,
+    population: Population,
+    generation: u32,
+    initialised: bool,
+    best_fitness: f64,
+}
+
+impl Run {
+    /// A new run whose generator is seeded with `seed` (see [`Run::seed_for`]).
+    pub fn new(
+        domain: Domain,
+        method: Method,
+        config: NeatConfig,
+        seed: u64,
+    ) -> Result<Run, RunError> {
+        config.validate()?;
+        let mut rng = RunRng::new(seed);
+        let population = Population::initial(&mut rng, &config, domain, method);
+        Ok(Run {
+            domain,
+            method,
+            config,
+            rng,
+            population,
+            generation: 0,
+            initialised: false,
+            best_fitness: 0.0,
+        })
+    }
+
+    /// The generator seed of replicate `replicate` of an experiment.
+    pub fn seed_for(experiment_seed: u64, domain: Domain, method: Method, replicate: u32) -> u64 {
+        run_seed(experiment_seed, domain.as_str(), method.as_str(), replicate)
+    }
+
+    /// The genomes awaiting evaluation, in population-list order.
+    pub fn pending(&self) -> Vec<(u64, &Genome)> {
+        self.population
+            .individuals
+            .iter()
+            .filter(|x| x.result.is_none())
+            .map(|x| (x.id, &x.genome))
+            .collect()
+    }
+
+    /// Completes the current generation with the results of [`Run::pending`]
+    /// (same order) and reproduces the next. Returns the generation's record
+    /// (None for generation 0, which is not logged).
+    pub fn next_generation(
+        &mut self,
+        results: Vec<EvalResult>,
+    ) -> Result<Option<GenerationRecord>, RunError> {
+        let pending: Vec<usize> = (0..self.population.individuals.len())
+            .filter(|&i| self.population.individuals[i].result.is_none())
+            .collect();
+        if results.len() != pending.len() {
+            return Err(RunError::ResultCount {
+                expected: pending.len(),
+                got: results.len(),
+                generation: self.generation + u32::from(self.initialised),
+            });
+        }
+        for (index, r) in results.iter().enumerate() {
+            if !(r.fitness.is_finite() && r.fitness >= MIN_FITNESS) {
+                return Err(RunError::BadFitness {
+                    index,
+                    fitness: r.fitness,
+                    generation: self.generation + u32::from(self.initialised),
+                });
+            }
+        }
+        let evaluations = results.len();
+        for (i, r) in pending.into_iter().zip(results) {
+            self.population.individuals[i].result = Some(r);
+        }
+        let record = if self.initialised {
+            self.population.statistics(&mut self.rng, &self.config);
+            self.population.age();
+            self.generation += 1;
+            let champion = self.population.champion();
+            self.best_fitness = self.best_fitness.max(champion.fitness());
+            let result = champion.result.clone().expect("evaluated");
+            Some(GenerationRecord {
+                generation: self.generation,
+                champion_fitness: champion.fitness(),
+                best_fitness: self.best_fitness,
+                mean_fitness: self.population.mean_fitness(),
+                species: self.population.species.len(),
+                champion_modules: champion.genome.modules(),
+                champion_brains_used: result.brains_used(),
+                evaluations,
+                champion_id: champion.id,
+                champion: champion.genome.clone(),
+                champion_result: result,
+            })
+        } else {
+            self.population.initialise(&mut self.rng, &self.config);
+            self.initialised = true;
+            None
+        };
+        self.population
+            .reproduce(&mut self.rng, &self.config, self.method)?;
+        Ok(record)
+    }
+
+    /// Generations completed.
+    pub fn generation(&self) -> u32 {
+        self.generation
+    }
+
+    /// The domain.
+    pub fn domain(&self) -> Domain {
+        self.domain
+    }
+
+    /// The method.
+    pub fn method(&self) -> Method {
+        self.method
+    }
+
+    /// The parameters.
+    pub fn config(&self) -> &NeatConfig {
+        &self.config
+    }
+
+    /// The population (read only).
+    pub fn population(&self) -> &Population {
+        &self.population
+    }
+
+    /// The complete state.
+    pub fn checkpoint(&self) -> Checkpoint {
+        Checkpoint {
+            version: CHECKPOINT_VERSION,
+            domain: self.domain,
+            method: self.method,
+            config: self.config.clone(),
+            generation: self.generation,
+            initialised: self.initialised,
+            best_fitness: self.best_fitness,
+            rng: self.rng.state(),
+            population: self.population.clone(),
+        }
+    }
+
+    /// The checkpoint as bytes (JSON).
+    pub fn checkpoint_bytes(&self) -> Vec<u8> {
+        serde_json::to_vec(&self.checkpoint()).expect("a checkpoint always serialises")
+    }
+
+    /// Continues from a checkpoint.
+    pub fn restore(c: Checkpoint) -> Result<Run, RunError> {
+        if c.version != CHECKPOINT_VERSION {
+            return Err(RunError::CheckpointVersion {
+                found: c.version,
+                expected: CHECKPOINT_VERSION,
+            });
+        }
+        c.config.validate()?;
+        Ok(Run {
+            domain: c.domain,
+            method: c.method,
+            config: c.config,
+            rng: RunRng::from_state(c.rng),
+            population: c.population,
+            generation: c.generation,
+            initialised: c.initialised,
+            best_fitness: c.best_fitness,
+        })
+    }
+
+    /// Continues from checkpoint bytes.
+    pub fn restore_bytes(bytes: &[u8]) -> Result<Run, RunError> {
+        let c: Checkpoint =
+            serde_json::from_slice(bytes).map_err(|e| RunError::CheckpointData(e.to_string()))?;
+        Run::restore(c)
+    }
+}
