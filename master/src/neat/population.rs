@@ -590,3 +590,103 @@ impl Population {
             / self.individuals.len() as f64
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn elite_asexual_and_sexual_counts_for_t_1_to_13() {
+        let cfg = NeatConfig::default();
+        let want = [
+            (0, 1, 0),
+            (1, 1, 0),
+            (1, 1, 1),
+            (1, 2, 1),
+            (1, 2, 2),
+            (1, 2, 3),
+            (1, 3, 3),
+            (1, 4, 3),
+            (1, 4, 4),
+            (2, 4, 4),
+            (2, 4, 5),
+            (2, 5, 5),
+            (2, 6, 5),
+        ];
+        for (t, &w) in (1..=13).zip(&want) {
+            let c = offspring_counts(t, 100, &cfg);
+            assert_eq!(c, w, "T = {t}");
+            assert_eq!(c.0 + c.1 + c.2, t, "the project's row: E + A + S = T");
+        }
+        // E is capped by the member count.
+        assert_eq!(offspring_counts(13, 1, &cfg), (1, 6, 6));
+        assert_eq!(offspring_counts(0, 5, &cfg), (0, 0, 0));
+    }
+
+    #[test]
+    fn largest_remainder_targets_sum_to_n() {
+        assert_eq!(apportion(&[1.0, 1.0, 1.0], 10), vec![4, 3, 3]);
+        assert_eq!(apportion(&[0.5, 0.25, 0.25], 300), vec![150, 75, 75]);
+        assert_eq!(apportion(&[1.0, 0.001], 300), vec![300, 0]);
+        let w: Vec<f64> = (1..=49).map(|k| (k as f64).sqrt()).collect();
+        assert_eq!(apportion(&w, 500).iter().sum::<usize>(), 500);
+    }
+
+    fn population_with_species(count: usize) -> Population {
+        let cfg = NeatConfig::default();
+        let mut rng = RunRng::new(1);
+        let mut p = Population::initial(
+            &mut rng,
+            &NeatConfig {
+                population: 60,
+                ..cfg
+            },
+            Domain::DualTask,
+            Method::OneModule,
+        );
+        p.species = (0..count as u64)
+            .map(|k| Species::founded(k, k % 60))
+            .collect();
+        p.complexity = 10.0;
+        p.complexity_ref = 10.0;
+        p
+    }
+
+    #[test]
+    fn threshold_delta_rules() {
+        let cfg = NeatConfig::default();
+        // Too few species: a new phase starts with delta = -max(0.1, 1% of 8) = -0.1.
+        let mut p = population_with_species(10);
+        p.adjust_threshold(&cfg);
+        assert!(p.adjusting);
+        assert_eq!(p.delta, -0.1);
+        assert_eq!(p.threshold, 8.0 - 0.1);
+        // Still too few while running: a negative delta grows by 1.05.
+        p.species = (0..10u64).map(|k| Species::founded(k, k)).collect();
+        p.adjust_threshold(&cfg);
+        assert_eq!(p.delta, -0.1 * 1.05);
+        // Overshoot: too many while delta is negative reverses it (x -0.5).
+        p.species = (0..60u64).map(|k| Species::founded(k, k)).collect();
+        let before = p.threshold;
+        p.adjust_threshold(&cfg);
+        assert_eq!(p.delta, -0.1 * 1.05 * -0.5);
+        assert_eq!(p.threshold, before + p.delta);
+        // In range: the phase ends, delta keeps its value.
+        p.species = (0..49u64).map(|k| Species::founded(k, k)).collect();
+        let (t, d) = (p.threshold, p.delta);
+        p.adjust_threshold(&cfg);
+        assert!(!p.adjusting);
+        assert_eq!((p.threshold, p.delta), (t, d));
+        // Too many from a fresh phase: delta = +max(0.1, 1% of threshold).
+        let mut q = population_with_species(60);
+        q.threshold = 20.0;
+        q.adjust_threshold(&cfg);
+        assert_eq!(q.delta, 0.2);
+        assert_eq!(q.threshold, 20.2);
+        // The threshold never goes below 0.01.
+        let mut r = population_with_species(1);
+        r.threshold = 0.05;
+        r.adjust_threshold(&cfg);
+        assert_eq!(r.threshold, 0.01);
+    }
+}
