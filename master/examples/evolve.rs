@@ -1,6 +1,6 @@
 //! Evolves one run in-process and prints a line per generation.
 //!
-//! cargo run --release -p master --example evolve -- DOMAIN METHOD SEED GENERATIONS [STOP_AT]
+//! cargo run --release -p master --example evolve -- DOMAIN METHOD SEED GENERATIONS [STOP_AT] [PROFILE]
 
 use common::{Domain, Method, ProfileKind};
 use master::evolve::evolve;
@@ -16,6 +16,7 @@ fn main() -> anyhow::Result<()> {
     let (domain, method): (Domain, Method) = (a[1].parse()?, a[2].parse()?);
     let (seed, gens): (u64, u32) = (a[3].parse()?, a[4].parse()?);
     let stop = a.get(5).map(|s| s.parse()).transpose()?;
+    let profile: ProfileKind = a.get(6).map(|s| s.parse()).transpose()?.unwrap_or_default();
     let mut run = Run::new(
         domain,
         method,
@@ -23,7 +24,7 @@ fn main() -> anyhow::Result<()> {
         Run::seed_for(seed, domain, method, 0),
     )?;
     let t = std::time::Instant::now();
-    evolve(&mut run, ProfileKind::Corrected, 2, gens, stop, |r| {
+    evolve(&mut run, profile, 2, gens, stop, |r| {
         println!(
             "gen {:4} champ {:.5} best {:.5} mean {:.5} species {:3} modules {} brains {} evals {} ({:.1}s)",
             r.generation,

@@ -6,4 +6,5 @@
 //! `common::evaluate` call.
 
 pub mod bench;
+pub mod connect;
 pub mod eval;

@@ -1,0 +1,655 @@
+//! Leases, batches, fair share across runs, fencing and retries, with no
+//! networking: the Work service feeds it messages and forwards what it sends.
+//!
+//! A lease is one batch of one generation of one run, given to one worker
+//! with a deadline. It ends by a Result (accepted only if its (lease,
+//! attempt) is the live one: fencing), by the worker going away, or by the
+//! deadline; the last two requeue the batch (infrastructure failures retry
+//! without limit). A batch that workers Reject or answer invalidly on 3
+//! different workers pauses its run. Results are stored by genome index, so
+//! a generation is applied in genome order whatever the arrival order, and
+//! only once every genome has exactly one accepted result.
+
+use std::collections::{BTreeMap, BTreeSet, HashMap, VecDeque};
+use std::time::{Duration, Instant};
+
+use common::evaluate::MIN_FITNESS;
+use common::wire::{self, v1};
+use common::{Domain, Method, ProfileKind};
+use tokio::sync::mpsc;
+
+use crate::neat::population::EvalResult;
+use crate::run::Run;
+
+/// A batch failing on this many different workers pauses its run (architecture.md).
+pub const FAILURES_TO_PAUSE: usize = 3;
+/// A worker silent for this many heartbeat intervals is gone (architecture.md).
+pub const MISSED_HEARTBEATS: u32 = 3;
+
+/// The scheduler's knobs.
+#[derive(Debug, Clone)]
+pub struct SchedulerConfig {
+    /// Heartbeat interval announced to workers.
+    pub heartbeat: Duration,
+    /// Shortest lease deadline (architecture.md: at least 30 s).
+    pub min_deadline: Duration,
+    /// Deadline as a multiple of the batch's expected time.
+    pub deadline_factor: f64,
+    /// Seconds of work one batch should hold, once a worker's speed is known.
+    pub batch_seconds: f64,
+    /// Largest batch.
+    pub max_batch: usize,
+    /// Genomes in flight per worker slot (pipelining).
+    pub in_flight_per_slot: usize,
+}
+
+impl Default for SchedulerConfig {
+    fn default() -> Self {
+        SchedulerConfig {
+            heartbeat: Duration::from_secs(2),
+            min_deadline: Duration::from_secs(30),
+            deadline_factor: 4.0,
+            batch_seconds: 0.25,
+            max_batch: 64,
+            in_flight_per_slot: 2,
+        }
+    }
+}
+
+/// What the scheduler sends a worker.
+pub type Outbox = mpsc::Sender<Result<v1::MasterMessage, tonic::Status>>;
+
+#[derive(Debug, Clone)]
+struct Batch {
+    start: usize,
+    end: usize,
+    attempt: u32,
+    failed_on: BTreeSet<u64>,
+}
+
+#[derive(Debug)]
+struct Lease {
+    run: u64,
+    generation: u32,
+    batch: Batch,
+    worker: u64,
+    deadline: Instant,
+    issued: Instant,
+}
+
+/// One connected worker.
+#[derive(Debug)]
+pub struct WorkerEntry {
+    /// Id given in Welcome.
+    pub id: u64,
+    /// Its name.
+    pub name: String,
+    /// Genomes it evaluates at once.
+    pub slots: usize,
+    /// Its code version.
+    pub code_version: String,
+    /// Connection time, Unix ms.
+    pub connected_ms: i64,
+    /// Evaluations it returned.
+    pub evaluations: u64,
+    /// Measured genomes per second per slot.
+    pub rate: Option<f64>,
+    outbox: Outbox,
+    in_flight: usize,
+    leases: BTreeSet<u64>,
+    last_seen: Instant,
+}
+
+/// A run's evaluation state.
+#[derive(Debug)]
+pub struct RunSlot {
+    /// Run id.
+    pub id: u64,
+    /// Domain, method and profile of every evaluation.
+    pub domain: Domain,
+    /// Method.
+    pub method: Method,
+    /// Profile.
+    pub profile: ProfileKind,
+    /// The run; None while its generation is being applied.
+    pub run: Option<Run>,
+    /// Paused with this reason.
+    pub paused: Option<String>,
+    generation: u32,
+    genomes: Vec<v1::Genome>,
+    results: Vec<Option<EvalResult>>,
+    received: usize,
+    queue: VecDeque<Batch>,
+}
+
+impl RunSlot {
+    /// The generation being evaluated (1 while the initial population is).
+    pub fn generation(&self) -> u32 {
+        self.generation
+    }
+}
+
+/// Counters for metrics.
+#[derive(Debug, Default, Clone)]
+pub struct Counters {
+    /// Accepted evaluations.
+    pub evaluations: u64,
+    /// Robot-steps of the accepted evaluations.
+    pub robot_steps: u64,
+    /// Results for a lease or attempt that is not live.
+    pub stale_results: u64,
+    /// Batches requeued (worker gone, deadline, reject, invalid).
+    pub requeues: u64,
+    /// Rejects.
+    pub rejects: u64,
+    /// Invalid results.
+    pub invalid_results: u64,
+}
+
+/// What became of a Result.
+#[derive(Debug, PartialEq)]
+pub enum ResultOutcome {
+    /// Stored; the generation is not complete yet.
+    Accepted,
+    /// Stored, and it completed the generation of this run.
+    Completed(u64),
+    /// Not the live (lease, attempt): ignored.
+    Stale,
+    /// Malformed: the batch is requeued and the worker must be closed.
+    Invalid(String),
+}
+
+/// The scheduler.
+#[derive(Debug, Default)]
+pub struct Scheduler {
+    /// Its knobs.
+    pub config: SchedulerConfig,
+    runs: BTreeMap<u64, RunSlot>,
+    workers: BTreeMap<u64, WorkerEntry>,
+    leases: HashMap<u64, Lease>,
+    next_lease: u64,
+    next_worker: u64,
+    cursor: Option<u64>,
+    /// Counters.
+    pub counters: Counters,
+}
+
+impl Scheduler {
+    /// A scheduler with the given knobs.
+    pub fn new(config: SchedulerConfig) -> Scheduler {
+        Scheduler {
+            config,
+            next_lease: 1,
+            next_worker: 1,
+            ..Scheduler::default()
+        }
+    }
+
+    /// Starts scheduling a run's pending genomes.
+    pub fn add_run(&mut self, id: u64, run: Run, profile: ProfileKind) {
+        let mut slot = RunSlot {
+            id,
+            domain: run.domain(),
+            method: run.method(),
+            profile,
+            run: None,
+            paused: None,
+            generation: 0,
+            genomes: Vec::new(),
+            results: Vec::new(),
+            received: 0,
+            queue: VecDeque::new(),
+        };
+        Self::prepare(&mut slot, run);
+        self.runs.insert(id, slot);
+    }
+
+    fn prepare(slot: &mut RunSlot, run: Run) {
+        slot.genomes = run
+            .pending()
+            .into_iter()
+            .map(|(_, g)| wire::genome_to_wire(g))
+            .collect();
+        let n = slot.genomes.len();
+        slot.generation = run.generation() + 1;
+        slot.results = vec![None; n];
+        slot.received = 0;
+        slot.queue = VecDeque::from([Batch {
+            start: 0,
+            end: n,
+            attempt: 0,
+            failed_on: BTreeSet::new(),
+        }]);
+        slot.run = Some(run);
+    }
+
+    /// The run's slot.
+    pub fn run(&self, id: u64) -> Option<&RunSlot> {
+        self.runs.get(&id)
+    }
+
+    /// Ids of the runs being scheduled.
+    pub fn run_ids(&self) -> Vec<u64> {
+        self.runs.keys().copied().collect()
+    }
+
+    /// Stops scheduling a run; its live leases are revoked.
+    pub fn remove_run(&mut self, id: u64) -> Option<RunSlot> {
+        let gone: Vec<u64> = self
+            .leases
+            .iter()
+            .filter(|(_, l)| l.run == id)
+            .map(|(&k, _)| k)
+            .collect();
+        for lease_id in gone {
+            if let Some(l) = self.leases.remove(&lease_id)
+                && let Some(w) = self.workers.get_mut(&l.worker)
+            {
+                w.in_flight -= l.batch.end - l.batch.start;
+                w.leases.remove(&lease_id);
+                let _ = w
+                    .outbox
+                    .try_send(Ok(master_message(v1::master_message::Body::Revoke(
+                        v1::Revoke { lease_id },
+                    ))));
+            }
+        }
+        self.runs.remove(&id)
+    }
+
+    /// Pauses a run (no new leases) with a reason.
+    pub fn pause(&mut self, id: u64, reason: String) {
+        if let Some(s) = self.runs.get_mut(&id) {
+            s.paused = Some(reason);
+        }
+    }
+
+    /// Resumes a paused run: failure counts start afresh.
+    pub fn resume(&mut self, id: u64) {
+        if let Some(s) = self.runs.get_mut(&id) {
+            s.paused = None;
+            for b in s.queue.iter_mut() {
+                b.failed_on.clear();
+            }
+        }
+    }
+
+    /// Registers a worker that said Hello.
+    pub fn connect(
+        &mut self,
+        name: String,
+        slots: usize,
+        code_version: String,
+        outbox: Outbox,
+        now: Instant,
+    ) -> u64 {
+        let id = self.next_worker;
+        self.next_worker += 1;
+        let connected_ms = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_millis() as i64);
+        self.workers.insert(
+            id,
+            WorkerEntry {
+                id,
+                name,
+                slots,
+                code_version,
+                connected_ms,
+                evaluations: 0,
+                rate: None,
+                outbox,
+                in_flight: 0,
+                leases: BTreeSet::new(),
+                last_seen: now,
+            },
+        );
+        id
+    }
+
+    /// The connected workers.
+    pub fn workers(&self) -> impl Iterator<Item = &WorkerEntry> {
+        self.workers.values()
+    }
+
+    /// Live leases of a worker.
+    pub fn worker_leases(&self, id: u64) -> usize {
+        self.workers.get(&id).map_or(0, |w| w.leases.len())
+    }
+
+    /// Workers holding leases of a run.
+    pub fn workers_busy(&self, run: u64) -> usize {
+        self.leases
+            .values()
+            .filter(|l| l.run == run)
+            .map(|l| l.worker)
+            .collect::<BTreeSet<_>>()
+            .len()
+    }
+
+    /// Live leases in total.
+    pub fn live_leases(&self) -> usize {
+        self.leases.len()
+    }
+
+    /// A worker's stream ended: its leases are requeued at once.
+    pub fn disconnect(&mut self, id: u64) {
+        if let Some(w) = self.workers.remove(&id) {
+            for lease_id in w.leases {
+                self.requeue(lease_id, None);
+            }
+        }
+    }
+
+    /// A message arrived from a worker (it is alive).
+    pub fn seen(&mut self, id: u64, now: Instant) {
+        if let Some(w) = self.workers.get_mut(&id) {
+            w.last_seen = now;
+        }
+    }
+
+    fn requeue(&mut self, lease_id: u64, failed_on: Option<u64>) -> Option<u64> {
+        let l = self.leases.remove(&lease_id)?;
+        if let Some(w) = self.workers.get_mut(&l.worker) {
+            w.in_flight -= l.batch.end - l.batch.start;
+            w.leases.remove(&lease_id);
+        }
+        self.counters.requeues += 1;
+        let slot = self.runs.get_mut(&l.run)?;
+        if slot.generation != l.generation {
+            return None;
+        }
+        let mut batch = l.batch;
+        batch.attempt += 1;
+        if let Some(w) = failed_on {
+            batch.failed_on.insert(w);
+        }
+        let failures = batch.failed_on.len();
+        slot.queue.push_front(batch);
+        (failures >= FAILURES_TO_PAUSE).then_some(l.run)
+    }
+
+    /// Requeues leases past their deadline and returns workers silent for too
+    /// long (the caller closes their streams).
+    pub fn expire(&mut self, now: Instant) -> Vec<u64> {
+        let late: Vec<u64> = self
+            .leases
+            .iter()
+            .filter(|(_, l)| l.deadline <= now)
+            .map(|(&k, _)| k)
+            .collect();
+        for lease_id in late {
+            self.requeue(lease_id, None);
+        }
+        let silence = self.config.heartbeat * MISSED_HEARTBEATS;
+        let gone: Vec<u64> = self
+            .workers
+            .values()
+            .filter(|w| now.duration_since(w.last_seen) > silence)
+            .map(|w| w.id)
+            .collect();
+        for &id in &gone {
+            self.disconnect(id);
+        }
+        gone
+    }
+
+    fn batch_size(&self, w: &WorkerEntry, available: usize) -> usize {
+        let wanted = match w.rate {
+            Some(rate) => (rate * w.slots as f64 * self.config.batch_seconds).ceil() as usize,
+            None => w.slots,
+        };
+        wanted
+            .clamp(w.slots.max(1), self.config.max_batch.max(1))
+            .min(available)
+            .max(1)
+    }
+
+    /// Hands out leases to every worker with spare capacity, taking runs in
+    /// round robin. Returns the number of leases issued.
+    pub fn pump(&mut self, now: Instant) -> usize {
+        let mut issued = 0;
+        let worker_ids: Vec<u64> = self.workers.keys().copied().collect();
+        for wid in worker_ids {
+            loop {
+                let w = &self.workers[&wid];
+                let capacity = w.slots * self.config.in_flight_per_slot;
+                if w.in_flight >= capacity {
+                    break;
+                }
+                let Some(run_id) = self.next_run_with_work() else {
+                    return issued;
+                };
+                let slot = self.runs.get_mut(&run_id).expect("run with work");
+                let front = slot.queue.pop_front().expect("queued work");
+                let w = &self.workers[&wid];
+                let size = if front.failed_on.is_empty() {
+                    self.batch_size(w, front.end - front.start)
+                } else {
+                    front.end - front.start
+                };
+                let slot = self.runs.get_mut(&run_id).expect("run with work");
+                let batch = Batch {
+                    end: front.start + size,
+                    ..front.clone()
+                };
+                if batch.end < front.end {
+                    slot.queue.push_front(Batch {
+                        start: batch.end,
+                        ..front
+                    });
+                }
+                let lease_id = self.next_lease;
+                self.next_lease += 1;
+                let expected = w.rate.map_or(0.0, |r| size as f64 / (r * w.slots as f64));
+                let deadline = now
+                    + self.config.min_deadline.max(Duration::from_secs_f64(
+                        expected * self.config.deadline_factor,
+                    ));
+                let assign = v1::Assign {
+                    lease_id,
+                    attempt: batch.attempt,
+                    deadline_unix_ms: unix_ms_in(deadline.saturating_duration_since(now)),
+                    run_id,
+                    generation: slot.generation,
+                    domain: v1::Domain::from(slot.domain) as i32,
+                    method: v1::Method::from(slot.method) as i32,
+                    profile: v1::Profile::from(slot.profile) as i32,
+                    genomes: slot.genomes[batch.start..batch.end].to_vec(),
+                };
+                let generation = slot.generation;
+                let w = self.workers.get_mut(&wid).expect("worker");
+                if w.outbox
+                    .try_send(Ok(master_message(v1::master_message::Body::Assign(assign))))
+                    .is_err()
+                {
+                    // The worker's stream is gone or stuck: give the batch back and drop it.
+                    let slot = self.runs.get_mut(&run_id).expect("run");
+                    slot.queue.push_front(batch);
+                    self.disconnect(wid);
+                    break;
+                }
+                w.in_flight += size;
+                w.leases.insert(lease_id);
+                self.leases.insert(
+                    lease_id,
+                    Lease {
+                        run: run_id,
+                        generation,
+                        batch,
+                        worker: wid,
+                        deadline,
+                        issued: now,
+                    },
+                );
+                issued += 1;
+            }
+        }
+        issued
+    }
+
+    fn next_run_with_work(&mut self) -> Option<u64> {
+        let ready = |s: &RunSlot| s.run.is_some() && s.paused.is_none() && !s.queue.is_empty();
+        let after = self.cursor.map_or(0, |c| c + 1);
+        let pick = self
+            .runs
+            .range(after..)
+            .chain(self.runs.range(..after))
+            .find(|(_, s)| ready(s))
+            .map(|(&id, _)| id);
+        if pick.is_some() {
+            self.cursor = pick;
+        }
+        pick
+    }
+
+    /// A worker's Result. Valid results are stored by genome index.
+    pub fn result(&mut self, worker: u64, r: v1::Result, now: Instant) -> ResultOutcome {
+        let live = self
+            .leases
+            .get(&r.lease_id)
+            .is_some_and(|l| l.worker == worker && l.batch.attempt == r.attempt);
+        if !live {
+            self.counters.stale_results += 1;
+            return ResultOutcome::Stale;
+        }
+        let l = &self.leases[&r.lease_id];
+        let n = l.batch.end - l.batch.start;
+        let problem = if r.evaluations.len() != n {
+            Some(format!(
+                "lease {} has {n} genomes but the result has {} evaluations",
+                r.lease_id,
+                r.evaluations.len()
+            ))
+        } else {
+            r.evaluations.iter().enumerate().find_map(|(i, g)| {
+                let e = g.evaluation.as_ref();
+                let f = e.map_or(f64::NAN, |e| e.fitness);
+                if g.index as usize != i {
+                    Some(format!(
+                        "evaluation {i} of lease {} carries index {}",
+                        r.lease_id, g.index
+                    ))
+                } else if !(f.is_finite() && f >= MIN_FITNESS) {
+                    Some(format!(
+                        "evaluation {i} of lease {} has fitness {f}, not a finite number >= 1e-7",
+                        r.lease_id
+                    ))
+                } else {
+                    None
+                }
+            })
+        };
+        if let Some(reason) = problem {
+            self.counters.invalid_results += 1;
+            if let Some(run) = self.requeue(r.lease_id, Some(worker)) {
+                self.pause(
+                    run,
+                    format!("a batch failed on {FAILURES_TO_PAUSE} workers; last: {reason}"),
+                );
+            }
+            return ResultOutcome::Invalid(reason);
+        }
+        let l = self.leases.remove(&r.lease_id).expect("live lease");
+        let w = self.workers.get_mut(&worker).expect("lease holder");
+        w.in_flight -= n;
+        w.leases.remove(&r.lease_id);
+        w.evaluations += n as u64;
+        let secs = if r.busy_micros > 0 {
+            r.busy_micros as f64 / 1e6
+        } else {
+            now.duration_since(l.issued).as_secs_f64() * w.slots as f64
+        };
+        if secs > 0.0 {
+            let rate = n as f64 / secs;
+            w.rate = Some(w.rate.map_or(rate, |old| 0.7 * old + 0.3 * rate));
+        }
+        self.counters.evaluations += n as u64;
+        let slot = self.runs.get_mut(&l.run).expect("lease run");
+        for (i, g) in r.evaluations.into_iter().enumerate() {
+            let e = g.evaluation.expect("checked above");
+            self.counters.robot_steps += e.robot_steps;
+            let k = l.batch.start + i;
+            if slot.results[k].is_none() {
+                slot.received += 1;
+            }
+            slot.results[k] = Some(EvalResult {
+                fitness: e.fitness,
+                brain_steps: e.brain_steps.into_iter().map(|b| b.steps).collect(),
+            });
+        }
+        if slot.received == slot.results.len() {
+            ResultOutcome::Completed(l.run)
+        } else {
+            ResultOutcome::Accepted
+        }
+    }
+
+    /// A worker's Reject: the batch is requeued and counts as failed on it.
+    pub fn reject(&mut self, worker: u64, lease_id: u64, attempt: u32, reason: &str) -> bool {
+        let live = self
+            .leases
+            .get(&lease_id)
+            .is_some_and(|l| l.worker == worker && l.batch.attempt == attempt);
+        if !live {
+            self.counters.stale_results += 1;
+            return false;
+        }
+        self.counters.rejects += 1;
+        if let Some(run) = self.requeue(lease_id, Some(worker)) {
+            self.pause(
+                run,
+                format!("a batch was rejected by {FAILURES_TO_PAUSE} workers; last: {reason}"),
+            );
+        }
+        true
+    }
+
+    /// Takes a completed generation's run and results (in genome order) to apply them.
+    pub fn take_completed(&mut self, id: u64) -> Option<(Run, Vec<EvalResult>)> {
+        let slot = self.runs.get_mut(&id)?;
+        if slot.received != slot.results.len() {
+            return None;
+        }
+        let run = slot.run.take()?;
+        let results = slot
+            .results
+            .drain(..)
+            .map(|r| r.expect("complete"))
+            .collect();
+        slot.genomes.clear();
+        slot.queue.clear();
+        Some((run, results))
+    }
+
+    /// Puts a run back with its next generation pending.
+    pub fn install(&mut self, id: u64, run: Run) {
+        if let Some(slot) = self.runs.get_mut(&id) {
+            Self::prepare(slot, run);
+        }
+    }
+
+    /// Asks every worker to drain (finish live leases, take no more).
+    pub fn drain_all(&mut self, reason: &str) {
+        for w in self.workers.values() {
+            let _ = w
+                .outbox
+                .try_send(Ok(master_message(v1::master_message::Body::Drain(
+                    v1::Drain {
+                        reason: reason.into(),
+                    },
+                ))));
+        }
+    }
+}
+
+fn master_message(body: v1::master_message::Body) -> v1::MasterMessage {
+    v1::MasterMessage { body: Some(body) }
+}
+
+fn unix_ms_in(d: Duration) -> i64 {
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap_or_default();
+    (now + d).as_millis() as i64
+}

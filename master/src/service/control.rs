@@ -1,0 +1,475 @@
+//! The Control service: experiments and runs for users (and grpcurl).
+//!
+//! Read-only calls are open; CreateExperiment, CancelRun, ResumeRun and
+//! CancelExperiment need the bearer token when one is configured. Every
+//! request field is validated (INVALID_ARGUMENT naming the field); unknown
+//! ids are NOT_FOUND.
+
+use std::pin::Pin;
+use std::sync::Arc;
+
+use common::genome::{Genome, GenomeLimits};
+use common::wire::{self, v1};
+use tokio_stream::Stream;
+use tonic::{Request, Response, Status};
+
+use super::Master;
+use crate::experiment::{ExperimentSpec, RunPlan};
+use crate::store::{RunRow, RunState, StoreError};
+
+/// Largest experiment TOML accepted.
+pub const MAX_TOML_BYTES: usize = 1 << 20;
+
+/// The Control service.
+pub struct ControlService {
+    master: Arc<Master>,
+}
+
+impl ControlService {
+    /// The service over shared master state.
+    pub fn new(master: Arc<Master>) -> ControlService {
+        ControlService { master }
+    }
+
+    fn auth<T>(&self, req: &Request<T>) -> Result<(), Status> {
+        super::auth::check(self.master.token.as_deref(), req)
+    }
+}
+
+/// A run state on the wire.
+pub fn state_to_wire(s: RunState) -> v1::RunState {
+    match s {
+        RunState::Pending => v1::RunState::Pending,
+        RunState::Running => v1::RunState::Running,
+        RunState::Paused => v1::RunState::Paused,
+        RunState::Done => v1::RunState::Done,
+        RunState::Cancelled => v1::RunState::Cancelled,
+    }
+}
+
+fn store_status(e: StoreError) -> Status {
+    match e {
+        StoreError::NotFound { .. } => Status::not_found(e.to_string()),
+        other => Status::internal(other.to_string()),
+    }
+}
+
+fn spec_of(id: u64, p: &RunPlan) -> v1::RunSpec {
+    v1::RunSpec {
+        run_id: id,
+        domain: v1::Domain::from(p.domain) as i32,
+        method: v1::Method::from(p.method) as i32,
+        replicate: p.replicate,
+        seed: p.seed,
+        population: p.config.population as u32,
+        generations: p.generations,
+        profile: v1::Profile::from(p.profile) as i32,
+    }
+}
+
+fn need_id(id: u64, field: &str) -> Result<u64, Status> {
+    if id == 0 {
+        Err(Status::invalid_argument(format!(
+            "{field} must be set (ids start at 1)"
+        )))
+    } else {
+        Ok(id)
+    }
+}
+
+impl ControlService {
+    fn status(&self, row: &RunRow) -> v1::RunStatus {
+        let (workers_busy, paused) = {
+            let s = self.master.sched.lock().expect("scheduler lock");
+            (
+                s.workers_busy(row.id),
+                s.run(row.id).and_then(|r| r.paused.clone()),
+            )
+        };
+        let eta = self
+            .master
+            .meta
+            .lock()
+            .expect("meta lock")
+            .get(&row.id)
+            .map_or(-1.0, |m| {
+                let done = row.generation.saturating_sub(m.started.1);
+                if done == 0 || row.state.is_final() {
+                    -1.0
+                } else {
+                    m.started.0.elapsed().as_secs_f64() / done as f64
+                        * (m.plan.generations - row.generation.min(m.plan.generations)) as f64
+                }
+            });
+        let last = row.last.as_ref();
+        v1::RunStatus {
+            spec: Some(spec_of(row.id, &row.plan)),
+            experiment_id: row.experiment_id,
+            state: state_to_wire(row.state) as i32,
+            generation: row.generation,
+            best_fitness: row.best_fitness,
+            mean_fitness: last.map_or(0.0, |g| g.mean_fitness),
+            species: last.map_or(0, |g| g.species),
+            champion_modules: last.map_or(0, |g| g.champion_modules),
+            champion_brains_used: last.map_or(0, |g| g.champion_brains_used),
+            evaluations: row.evaluations,
+            workers_busy: workers_busy as u32,
+            eta_seconds: eta,
+            pause_reason: paused.unwrap_or_else(|| row.pause_reason.clone()),
+            code_version: row.code_version.clone(),
+            fingerprint: row.fingerprint.clone(),
+        }
+    }
+
+    fn run_row(&self, id: u64) -> Result<RunRow, Status> {
+        self.master.store.run(id).map_err(store_status)
+    }
+
+    fn cancel(&self, row: &RunRow) -> Result<(), Status> {
+        self.master
+            .store
+            .set_state(row.id, RunState::Cancelled, "cancelled by a user")
+            .map_err(store_status)?;
+        self.master
+            .sched
+            .lock()
+            .expect("scheduler lock")
+            .remove_run(row.id);
+        self.master.meta.lock().expect("meta lock").remove(&row.id);
+        Ok(())
+    }
+}
+
+type SummaryStream =
+    Pin<Box<dyn Stream<Item = Result<v1::GenerationSummary, Status>> + Send + 'static>>;
+
+#[tonic::async_trait]
+impl v1::control_server::Control for ControlService {
+    async fn create_experiment(
+        &self,
+        req: Request<v1::CreateExperimentRequest>,
+    ) -> Result<Response<v1::CreateExperimentResponse>, Status> {
+        if !req.get_ref().dry_run {
+            self.auth(&req)?;
+        }
+        let r = req.into_inner();
+        if r.toml.len() > MAX_TOML_BYTES {
+            return Err(Status::invalid_argument(format!(
+                "toml is {} bytes, more than {MAX_TOML_BYTES}",
+                r.toml.len()
+            )));
+        }
+        let spec =
+            ExperimentSpec::parse(&r.toml).map_err(|e| Status::invalid_argument(e.to_string()))?;
+        let plans = spec
+            .plan()
+            .map_err(|e| Status::invalid_argument(e.to_string()))?;
+        if r.dry_run {
+            return Ok(Response::new(v1::CreateExperimentResponse {
+                experiment_id: 0,
+                runs: plans.iter().map(|p| spec_of(0, p)).collect(),
+            }));
+        }
+        let master = Arc::clone(&self.master);
+        let created = tokio::task::spawn_blocking(move || {
+            let (exp, ids) = master
+                .store
+                .create_experiment(&spec.name, spec.seed, &r.toml, &plans, super::CODE_VERSION, &master.fingerprint)
+                .map_err(store_status)?;
+            for (&id, plan) in ids.iter().zip(&plans) {
+                master.load_run(id, plan.clone(), 0, RunState::Running, "").map_err(|e| Status::internal(e.to_string()))?;
+            }
+            tracing::info!(experiment = exp, runs = ids.len(), name = %spec.name, "experiment created");
+            Ok::<_, Status>((exp, ids, plans))
+        })
+        .await
+        .map_err(|e| Status::internal(e.to_string()))??;
+        self.master.pump();
+        let (exp, ids, plans) = created;
+        Ok(Response::new(v1::CreateExperimentResponse {
+            experiment_id: exp,
+            runs: ids
+                .iter()
+                .zip(&plans)
+                .map(|(&id, p)| spec_of(id, p))
+                .collect(),
+        }))
+    }
+
+    async fn list_experiments(
+        &self,
+        _req: Request<v1::ListExperimentsRequest>,
+    ) -> Result<Response<v1::ListExperimentsResponse>, Status> {
+        let rows = self.master.store.experiments().map_err(store_status)?;
+        Ok(Response::new(v1::ListExperimentsResponse {
+            experiments: rows
+                .into_iter()
+                .map(|e| v1::Experiment {
+                    experiment_id: e.id,
+                    name: e.name,
+                    seed: e.seed,
+                    runs_total: e.runs_total,
+                    runs_done: e.runs_done,
+                    created_unix_ms: e.created_ms,
+                    cancelled: e.cancelled,
+                })
+                .collect(),
+        }))
+    }
+
+    async fn list_runs(
+        &self,
+        req: Request<v1::ListRunsRequest>,
+    ) -> Result<Response<v1::ListRunsResponse>, Status> {
+        let r = req.into_inner();
+        let domain = (r.domain != 0)
+            .then(|| wire::domain_from_wire(r.domain, "domain"))
+            .transpose();
+        let method = (r.method != 0)
+            .then(|| wire::method_from_wire(r.method, "method"))
+            .transpose();
+        let (domain, method) = (
+            domain.map_err(|e| Status::invalid_argument(e.to_string()))?,
+            method.map_err(|e| Status::invalid_argument(e.to_string()))?,
+        );
+        let state = match r.state {
+            0 => None,
+            s => Some(v1::RunState::try_from(s).map_err(|_| {
+                Status::invalid_argument(format!("state: {s} is not a valid run state"))
+            })?),
+        };
+        let rows = self
+            .master
+            .store
+            .runs((r.experiment_id != 0).then_some(r.experiment_id))
+            .map_err(store_status)?;
+        let runs = rows
+            .iter()
+            .filter(|x| domain.is_none_or(|d| x.plan.domain == d))
+            .filter(|x| method.is_none_or(|m| x.plan.method == m))
+            .filter(|x| state.is_none_or(|s| state_to_wire(x.state) == s))
+            .map(|x| self.status(x))
+            .collect();
+        Ok(Response::new(v1::ListRunsResponse { runs }))
+    }
+
+    async fn get_run(
+        &self,
+        req: Request<v1::GetRunRequest>,
+    ) -> Result<Response<v1::RunStatus>, Status> {
+        let id = need_id(req.get_ref().run_id, "run_id")?;
+        Ok(Response::new(self.status(&self.run_row(id)?)))
+    }
+
+    type WatchRunStream = SummaryStream;
+
+    async fn watch_run(
+        &self,
+        req: Request<v1::WatchRunRequest>,
+    ) -> Result<Response<SummaryStream>, Status> {
+        let r = req.into_inner();
+        let id = need_id(r.run_id, "run_id")?;
+        let mut live = self.master.events.subscribe();
+        let row = self.run_row(id)?;
+        let stored = self
+            .master
+            .store
+            .generations(id, r.from_generation.max(1))
+            .map_err(store_status)?;
+        let (tx, rx) = tokio::sync::mpsc::channel(256);
+        let final_state = row.state.is_final().then_some(row.state);
+        let last_state = row.state;
+        tokio::spawn(async move {
+            let mut last = 0;
+            let n = stored.len();
+            for (i, g) in stored.into_iter().enumerate() {
+                last = g.generation;
+                let state = if i + 1 == n {
+                    last_state
+                } else {
+                    RunState::Running
+                };
+                let s = v1::GenerationSummary {
+                    run_id: id,
+                    generation: g.generation,
+                    champion_fitness: g.champion_fitness,
+                    best_fitness: g.best_fitness,
+                    mean_fitness: g.mean_fitness,
+                    species: g.species,
+                    champion_modules: g.champion_modules,
+                    champion_brains_used: g.champion_brains_used,
+                    evaluations: g.evaluations,
+                    state: state_to_wire(state) as i32,
+                };
+                if tx.send(Ok(s)).await.is_err() {
+                    return;
+                }
+            }
+            if final_state.is_some() {
+                return;
+            }
+            loop {
+                match live.recv().await {
+                    Ok(s) if s.run_id == id && s.generation > last => {
+                        last = s.generation;
+                        let end = s.state == v1::RunState::Done as i32
+                            || s.state == v1::RunState::Cancelled as i32;
+                        if tx.send(Ok(s)).await.is_err() || end {
+                            return;
+                        }
+                    }
+                    Ok(_) => {}
+                    Err(tokio::sync::broadcast::error::RecvError::Lagged(_)) => {}
+                    Err(_) => return,
+                }
+            }
+        });
+        Ok(Response::new(
+            Box::pin(tokio_stream::wrappers::ReceiverStream::new(rx)) as SummaryStream,
+        ))
+    }
+
+    async fn get_champion(
+        &self,
+        req: Request<v1::GetChampionRequest>,
+    ) -> Result<Response<v1::Champion>, Status> {
+        let r = req.into_inner();
+        let id = need_id(r.run_id, "run_id")?;
+        let row = self.run_row(id)?;
+        let (generation, json, _steps) = self
+            .master
+            .store
+            .champion(id, r.generation)
+            .map_err(store_status)?
+            .ok_or_else(|| {
+                if r.generation == 0 {
+                    Status::not_found(format!("run {id} has no completed generation yet"))
+                } else {
+                    Status::not_found(format!("run {id} has no generation {}", r.generation))
+                }
+            })?;
+        let plan = row.plan;
+        let genome_json = json.clone();
+        let evaluation = tokio::task::spawn_blocking(move || {
+            let g = Genome::from_json(&json, &GenomeLimits::default())
+                .map_err(|e| Status::internal(e.to_string()))?;
+            common::evaluate::evaluate(&g, plan.domain, plan.method, plan.profile, false)
+                .map_err(|e| Status::internal(e.to_string()))
+        })
+        .await
+        .map_err(|e| Status::internal(e.to_string()))??;
+        Ok(Response::new(v1::Champion {
+            run_id: id,
+            generation,
+            genome_json,
+            evaluation: Some(wire::evaluation_to_wire(&evaluation)),
+        }))
+    }
+
+    async fn cancel_run(
+        &self,
+        req: Request<v1::CancelRunRequest>,
+    ) -> Result<Response<v1::RunStatus>, Status> {
+        self.auth(&req)?;
+        let id = need_id(req.get_ref().run_id, "run_id")?;
+        let row = self.run_row(id)?;
+        if row.state.is_final() {
+            return Err(Status::failed_precondition(format!(
+                "run {id} is already {}",
+                row.state.as_str()
+            )));
+        }
+        self.cancel(&row)?;
+        Ok(Response::new(self.status(&self.run_row(id)?)))
+    }
+
+    async fn resume_run(
+        &self,
+        req: Request<v1::ResumeRunRequest>,
+    ) -> Result<Response<v1::RunStatus>, Status> {
+        self.auth(&req)?;
+        let id = need_id(req.get_ref().run_id, "run_id")?;
+        let row = self.run_row(id)?;
+        match row.state {
+            RunState::Paused => {
+                self.master
+                    .store
+                    .set_state(id, RunState::Running, "")
+                    .map_err(store_status)?;
+                self.master.sched.lock().expect("scheduler lock").resume(id);
+            }
+            RunState::Cancelled => {
+                self.master
+                    .store
+                    .set_state(id, RunState::Running, "")
+                    .map_err(store_status)?;
+                self.master
+                    .load_run(id, row.plan.clone(), row.evaluations, RunState::Running, "")
+                    .map_err(|e| Status::internal(e.to_string()))?;
+            }
+            other => {
+                return Err(Status::failed_precondition(format!(
+                    "run {id} is {}; only paused or cancelled runs can be resumed",
+                    other.as_str()
+                )));
+            }
+        }
+        self.master.pump();
+        Ok(Response::new(self.status(&self.run_row(id)?)))
+    }
+
+    async fn cancel_experiment(
+        &self,
+        req: Request<v1::CancelExperimentRequest>,
+    ) -> Result<Response<v1::Experiment>, Status> {
+        self.auth(&req)?;
+        let id = need_id(req.get_ref().experiment_id, "experiment_id")?;
+        self.master
+            .store
+            .cancel_experiment(id)
+            .map_err(store_status)?;
+        for row in self.master.store.runs(Some(id)).map_err(store_status)? {
+            if !row.state.is_final() {
+                self.cancel(&row)?;
+            }
+        }
+        let e = self
+            .master
+            .store
+            .experiments()
+            .map_err(store_status)?
+            .into_iter()
+            .find(|e| e.id == id)
+            .ok_or_else(|| Status::not_found(format!("experiment {id} does not exist")))?;
+        Ok(Response::new(v1::Experiment {
+            experiment_id: e.id,
+            name: e.name,
+            seed: e.seed,
+            runs_total: e.runs_total,
+            runs_done: e.runs_done,
+            created_unix_ms: e.created_ms,
+            cancelled: e.cancelled,
+        }))
+    }
+
+    async fn list_workers(
+        &self,
+        _req: Request<v1::ListWorkersRequest>,
+    ) -> Result<Response<v1::ListWorkersResponse>, Status> {
+        let s = self.master.sched.lock().expect("scheduler lock");
+        let workers = s
+            .workers()
+            .map(|w| v1::WorkerInfo {
+                worker_id: w.id.to_string(),
+                name: w.name.clone(),
+                slots: w.slots as u32,
+                live_leases: s.worker_leases(w.id) as u32,
+                evaluations: w.evaluations,
+                connected_unix_ms: w.connected_ms,
+                code_version: w.code_version.clone(),
+                evaluations_per_second: w.rate.map_or(0.0, |r| r * w.slots as f64),
+            })
+            .collect();
+        Ok(Response::new(v1::ListWorkersResponse { workers }))
+    }
+}

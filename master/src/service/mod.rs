@@ -1,0 +1,415 @@
+//! The gRPC master: shared state, run recovery, generation application, and
+//! the server that serves Control, Work, health and reflection on one port.
+//!
+//! [`Master`] ties the [`Store`] (what survives a restart) to the
+//! [`Scheduler`] (what is in flight). Completed generations are applied on a
+//! blocking thread: the run reproduces, and the generation's summary and
+//! the run's checkpoint are written in one transaction before the next
+//! generation is scheduled.
+
+pub mod auth;
+pub mod control;
+pub mod work;
+
+use std::collections::HashMap;
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use common::wire::{FILE_DESCRIPTOR_SET, v1};
+use tokio::net::TcpListener;
+use tokio::sync::broadcast;
+use tokio_stream::wrappers::TcpListenerStream;
+use tonic::transport::{Identity, Server, ServerTlsConfig};
+
+use crate::experiment::RunPlan;
+use crate::run::Run;
+use crate::scheduler::{Scheduler, SchedulerConfig};
+use crate::store::{RunState, Store, StoreError};
+
+/// The code version stored with every run.
+pub const CODE_VERSION: &str = env!("CARGO_PKG_VERSION");
+/// Largest message the master accepts (a Result is a few kB per genome).
+pub const MAX_MESSAGE_BYTES: usize = 16 << 20;
+
+/// What the master knows about a run beyond its Run state.
+#[derive(Debug, Clone)]
+pub struct RunMeta {
+    /// Its plan.
+    pub plan: RunPlan,
+    /// Evaluations done, all generations.
+    pub evaluations: u64,
+    /// When this process started scheduling it, and at which generation.
+    pub started: (Instant, u32),
+}
+
+/// The master's shared state.
+pub struct Master {
+    /// Persistence.
+    pub store: Arc<Store>,
+    /// In-flight work.
+    pub sched: Mutex<Scheduler>,
+    /// Run metadata by id, for runs this process schedules.
+    pub meta: Mutex<HashMap<u64, RunMeta>>,
+    /// The master's evaluation fingerprint.
+    pub fingerprint: String,
+    /// Required bearer token, if any.
+    pub token: Option<String>,
+    /// Per-generation summaries for WatchRun.
+    pub events: broadcast::Sender<v1::GenerationSummary>,
+    draining: AtomicBool,
+}
+
+/// How to serve.
+#[derive(Debug, Clone)]
+pub struct ServeOptions {
+    /// The SQLite file.
+    pub db: PathBuf,
+    /// Bearer token (None: no authentication).
+    pub token: Option<String>,
+    /// TLS certificate and key (PEM).
+    pub tls: Option<(PathBuf, PathBuf)>,
+    /// Prometheus metrics address.
+    pub metrics: Option<SocketAddr>,
+    /// Scheduler knobs.
+    pub scheduler: SchedulerConfig,
+}
+
+/// Why the master could not start or serve.
+#[derive(Debug, thiserror::Error)]
+pub enum ServeError {
+    /// The database.
+    #[error(transparent)]
+    Store(#[from] StoreError),
+    /// A stored run that cannot be continued.
+    #[error("run {run}: {detail}")]
+    Run { run: u64, detail: String },
+    /// TLS files.
+    #[error("TLS: {0}")]
+    Tls(String),
+    /// The server.
+    #[error("server: {0}")]
+    Transport(String),
+    /// Metrics.
+    #[error("metrics on {addr}: {detail}")]
+    Metrics { addr: SocketAddr, detail: String },
+}
+
+fn now() -> Instant {
+    Instant::now()
+}
+
+impl Master {
+    /// Opens the store and reloads every unfinished run.
+    pub fn open(opts: &ServeOptions) -> Result<Arc<Master>, ServeError> {
+        let store = Arc::new(Store::open(&opts.db)?);
+        let fingerprint = common::fingerprint::fingerprint();
+        let (events, _) = broadcast::channel(4096);
+        let master = Arc::new(Master {
+            store,
+            sched: Mutex::new(Scheduler::new(opts.scheduler.clone())),
+            meta: Mutex::new(HashMap::new()),
+            fingerprint,
+            token: opts.token.clone(),
+            events,
+            draining: AtomicBool::new(false),
+        });
+        for row in master.store.runs(None)? {
+            if matches!(
+                row.state,
+                RunState::Running | RunState::Pending | RunState::Paused
+            ) {
+                master.load_run(
+                    row.id,
+                    row.plan.clone(),
+                    row.evaluations,
+                    row.state,
+                    &row.pause_reason,
+                )?;
+            }
+        }
+        Ok(master)
+    }
+
+    /// Starts scheduling a stored run from its checkpoint (or from generation 0).
+    pub fn load_run(
+        &self,
+        id: u64,
+        plan: RunPlan,
+        evaluations: u64,
+        state: RunState,
+        reason: &str,
+    ) -> Result<(), ServeError> {
+        let run =
+            match self.store.checkpoint(id)? {
+                Some(bytes) => Run::restore_bytes(&bytes).map_err(|e| ServeError::Run {
+                    run: id,
+                    detail: e.to_string(),
+                })?,
+                None => Run::new(plan.domain, plan.method, plan.config.clone(), plan.seed)
+                    .map_err(|e| ServeError::Run {
+                        run: id,
+                        detail: e.to_string(),
+                    })?,
+            };
+        let generation = run.generation();
+        let mut s = self.sched.lock().expect("scheduler lock");
+        s.add_run(id, run, plan.profile);
+        if state == RunState::Paused {
+            s.pause(id, reason.to_string());
+        }
+        drop(s);
+        self.meta.lock().expect("meta lock").insert(
+            id,
+            RunMeta {
+                plan,
+                evaluations,
+                started: (now(), generation),
+            },
+        );
+        Ok(())
+    }
+
+    /// Hands out work to idle workers.
+    pub fn pump(&self) {
+        if self.draining.load(Ordering::SeqCst) {
+            return;
+        }
+        self.sched.lock().expect("scheduler lock").pump(now());
+    }
+
+    /// Applies a completed generation of `run_id` on a blocking thread.
+    pub fn advance(self: &Arc<Self>, run_id: u64) {
+        let master = Arc::clone(self);
+        tokio::task::spawn_blocking(move || master.apply_generation(run_id));
+    }
+
+    fn apply_generation(&self, run_id: u64) {
+        let taken = self
+            .sched
+            .lock()
+            .expect("scheduler lock")
+            .take_completed(run_id);
+        let Some((mut run, results)) = taken else {
+            return;
+        };
+        let n = results.len() as u64;
+        let Some(meta) = self.meta.lock().expect("meta lock").get(&run_id).cloned() else {
+            return;
+        };
+        let record = match run.next_generation(results) {
+            Ok(r) => r,
+            Err(e) => {
+                self.pause_run(run_id, format!("evolution failed: {e}"));
+                return;
+            }
+        };
+        let evaluations = meta.evaluations + n;
+        if let Some(m) = self.meta.lock().expect("meta lock").get_mut(&run_id) {
+            m.evaluations = evaluations;
+        }
+        let Some(record) = record else {
+            // Generation 0 (initialisation) is not logged; go on.
+            let mut s = self.sched.lock().expect("scheduler lock");
+            s.install(run_id, run);
+            if !self.draining.load(Ordering::SeqCst) {
+                s.pump(now());
+            }
+            return;
+        };
+        let plan = &meta.plan;
+        let done = record.generation >= plan.generations
+            || plan
+                .stop_at_fitness
+                .is_some_and(|s| record.champion_fitness >= s);
+        let state = if done {
+            RunState::Done
+        } else {
+            RunState::Running
+        };
+        if let Err(e) = self.store.record_generation(
+            run_id,
+            &record,
+            &run.checkpoint_bytes(),
+            state,
+            evaluations,
+        ) {
+            tracing::error!(run = run_id, error = %e, "could not store a generation; pausing the run");
+            self.sched
+                .lock()
+                .expect("scheduler lock")
+                .install(run_id, run);
+            self.pause_run(run_id, format!("database write failed: {e}"));
+            return;
+        }
+        {
+            let mut s = self.sched.lock().expect("scheduler lock");
+            if done {
+                s.remove_run(run_id);
+            } else {
+                s.install(run_id, run);
+            }
+            if !self.draining.load(Ordering::SeqCst) {
+                s.pump(now());
+            }
+        }
+        if done {
+            tracing::info!(
+                run = run_id,
+                generation = record.generation,
+                fitness = record.champion_fitness,
+                "run done"
+            );
+        }
+        let _ = self.events.send(v1::GenerationSummary {
+            run_id,
+            generation: record.generation,
+            champion_fitness: record.champion_fitness,
+            best_fitness: record.best_fitness,
+            mean_fitness: record.mean_fitness,
+            species: record.species as u32,
+            champion_modules: record.champion_modules as u32,
+            champion_brains_used: record.champion_brains_used as u32,
+            evaluations,
+            state: control::state_to_wire(state) as i32,
+        });
+    }
+
+    /// Pauses a run with a reason (stored and shown by GetRun).
+    pub fn pause_run(&self, run_id: u64, reason: String) {
+        tracing::warn!(run = run_id, reason = %reason, "run paused");
+        self.sched
+            .lock()
+            .expect("scheduler lock")
+            .pause(run_id, reason.clone());
+        if let Err(e) = self.store.set_state(run_id, RunState::Paused, &reason) {
+            tracing::error!(run = run_id, error = %e, "could not store the pause");
+        }
+    }
+
+    /// Stops handing out work and asks workers to drain.
+    pub fn drain(&self) {
+        self.draining.store(true, Ordering::SeqCst);
+        self.sched
+            .lock()
+            .expect("scheduler lock")
+            .drain_all("the master is shutting down");
+    }
+
+    /// Leases still out.
+    pub fn live_leases(&self) -> usize {
+        self.sched.lock().expect("scheduler lock").live_leases()
+    }
+
+    fn tick(self: &Arc<Self>) {
+        let mut s = self.sched.lock().expect("scheduler lock");
+        let gone = s.expire(now());
+        for w in gone {
+            tracing::warn!(
+                worker = w,
+                "worker silent for too long; its leases were requeued"
+            );
+        }
+        // Pauses decided by the scheduler (failures on 3 workers) are stored here.
+        let paused: Vec<(u64, String)> = s
+            .run_ids()
+            .into_iter()
+            .filter_map(|id| s.run(id).and_then(|r| r.paused.clone().map(|p| (id, p))))
+            .collect();
+        if !self.draining.load(Ordering::SeqCst) {
+            s.pump(now());
+        }
+        crate::metrics::record(&s);
+        drop(s);
+        for (id, reason) in paused {
+            if let Ok(row) = self.store.run(id)
+                && row.state == RunState::Running
+            {
+                let _ = self.store.set_state(id, RunState::Paused, &reason);
+            }
+        }
+    }
+}
+
+/// Serves until `shutdown` resolves, then drains (bounded) and returns.
+pub async fn serve(
+    master: Arc<Master>,
+    listener: TcpListener,
+    tls: Option<(PathBuf, PathBuf)>,
+    shutdown: impl std::future::Future<Output = ()> + Send + 'static,
+) -> Result<(), ServeError> {
+    let (health, health_service) = tonic_health::server::health_reporter();
+    health
+        .set_serving::<v1::control_server::ControlServer<control::ControlService>>()
+        .await;
+    health
+        .set_serving::<v1::work_server::WorkServer<work::WorkService>>()
+        .await;
+    let reflection_v1 = tonic_reflection::server::Builder::configure()
+        .register_encoded_file_descriptor_set(FILE_DESCRIPTOR_SET)
+        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+        .build_v1()
+        .map_err(|e| ServeError::Transport(e.to_string()))?;
+    let reflection_v1alpha = tonic_reflection::server::Builder::configure()
+        .register_encoded_file_descriptor_set(FILE_DESCRIPTOR_SET)
+        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+        .build_v1alpha()
+        .map_err(|e| ServeError::Transport(e.to_string()))?;
+    let control =
+        v1::control_server::ControlServer::new(control::ControlService::new(Arc::clone(&master)))
+            .max_decoding_message_size(MAX_MESSAGE_BYTES);
+    let work = v1::work_server::WorkServer::new(work::WorkService::new(Arc::clone(&master)))
+        .max_decoding_message_size(MAX_MESSAGE_BYTES)
+        .max_encoding_message_size(64 << 20);
+    let mut builder = Server::builder();
+    if let Some((cert, key)) = tls {
+        let read = |p: &PathBuf| {
+            std::fs::read(p)
+                .map_err(|e| ServeError::Tls(format!("cannot read {}: {e}", p.display())))
+        };
+        let identity = Identity::from_pem(read(&cert)?, read(&key)?);
+        builder = builder
+            .tls_config(ServerTlsConfig::new().identity(identity))
+            .map_err(|e| ServeError::Tls(e.to_string()))?;
+    }
+    let ticker = {
+        let master = Arc::clone(&master);
+        tokio::spawn(async move {
+            let mut t = tokio::time::interval(Duration::from_millis(500));
+            loop {
+                t.tick().await;
+                master.tick();
+            }
+        })
+    };
+    let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
+    let drain_master = Arc::clone(&master);
+    let signal = async move {
+        shutdown.await;
+        tracing::info!("shutting down: draining live leases");
+        drain_master.drain();
+        let deadline = Instant::now() + Duration::from_secs(30);
+        while drain_master.live_leases() > 0 && Instant::now() < deadline {
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+        // Let the last generation's write finish.
+        tokio::time::sleep(Duration::from_millis(300)).await;
+        let _ = stop_tx.send(());
+    };
+    tokio::spawn(signal);
+    let result = builder
+        .add_service(health_service)
+        .add_service(reflection_v1)
+        .add_service(reflection_v1alpha)
+        .add_service(control)
+        .add_service(work)
+        .serve_with_incoming_shutdown(TcpListenerStream::new(listener), async {
+            let _ = stop_rx.await;
+        })
+        .await
+        .map_err(|e| ServeError::Transport(e.to_string()));
+    ticker.abort();
+    result
+}

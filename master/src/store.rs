@@ -1,0 +1,653 @@
+//! SQLite persistence (the embedded default): experiments, runs, per-generation
+//! summaries with their champions, and each run's latest checkpoint.
+//!
+//! One file, WAL mode. A generation's summary and the run's checkpoint are
+//! written in one transaction, so after any crash the file holds either
+//! both or neither. The schema carries a version and migrates forward;
+//! a corrupt or foreign file is refused with a clear error at open.
+
+use std::path::Path;
+use std::sync::Mutex;
+
+use rusqlite::{Connection, OptionalExtension, params};
+use serde::{Deserialize, Serialize};
+
+use crate::experiment::RunPlan;
+use crate::run::GenerationRecord;
+
+/// The schema version this build writes.
+pub const SCHEMA_VERSION: i64 = 1;
+
+/// What went wrong with the database.
+#[derive(Debug, thiserror::Error)]
+pub enum StoreError {
+    /// SQLite said no.
+    #[error("database {path}: {source}")]
+    Sqlite {
+        path: String,
+        source: rusqlite::Error,
+    },
+    /// The file is damaged.
+    #[error("database {path} is damaged ({detail}); restore it from a backup (master backup)")]
+    Corrupt { path: String, detail: String },
+    /// Written by a newer build.
+    #[error(
+        "database {path} has schema version {found}, newer than this build's {expected}; use a newer master"
+    )]
+    TooNew {
+        path: String,
+        found: i64,
+        expected: i64,
+    },
+    /// A row that does not exist.
+    #[error("{what} {id} does not exist")]
+    NotFound { what: &'static str, id: u64 },
+    /// Stored JSON that does not parse.
+    #[error("stored {what} of run {run} does not parse: {detail}")]
+    Data {
+        what: &'static str,
+        run: u64,
+        detail: String,
+    },
+}
+
+/// The state of a run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RunState {
+    /// Created, not started.
+    Pending,
+    /// Being evaluated.
+    Running,
+    /// Stopped by repeated failures; ResumeRun continues it.
+    Paused,
+    /// All generations done (or the stop fitness reached).
+    Done,
+    /// Cancelled by a user.
+    Cancelled,
+}
+
+impl RunState {
+    /// The stored name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            RunState::Pending => "pending",
+            RunState::Running => "running",
+            RunState::Paused => "paused",
+            RunState::Done => "done",
+            RunState::Cancelled => "cancelled",
+        }
+    }
+
+    fn parse(s: &str) -> RunState {
+        match s {
+            "running" => RunState::Running,
+            "paused" => RunState::Paused,
+            "done" => RunState::Done,
+            "cancelled" => RunState::Cancelled,
+            _ => RunState::Pending,
+        }
+    }
+
+    /// Whether the run will not change any more without a user.
+    pub fn is_final(self) -> bool {
+        matches!(self, RunState::Done | RunState::Cancelled)
+    }
+}
+
+/// An experiment row.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExperimentRow {
+    /// Id.
+    pub id: u64,
+    /// Name.
+    pub name: String,
+    /// Seed.
+    pub seed: u64,
+    /// The submitted TOML.
+    pub toml: String,
+    /// Creation time, Unix ms.
+    pub created_ms: i64,
+    /// Whether it was cancelled.
+    pub cancelled: bool,
+    /// Runs in total.
+    pub runs_total: u32,
+    /// Runs done.
+    pub runs_done: u32,
+}
+
+/// A run row.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunRow {
+    /// Id.
+    pub id: u64,
+    /// Experiment.
+    pub experiment_id: u64,
+    /// The plan it was created from.
+    pub plan: RunPlan,
+    /// State.
+    pub state: RunState,
+    /// Generations completed.
+    pub generation: u32,
+    /// Best champion fitness so far.
+    pub best_fitness: f64,
+    /// Evaluations done.
+    pub evaluations: u64,
+    /// Why it is paused.
+    pub pause_reason: String,
+    /// Code version that created it.
+    pub code_version: String,
+    /// Evaluation fingerprint it runs under.
+    pub fingerprint: String,
+    /// The latest generation's summary, if any.
+    pub last: Option<GenerationRow>,
+}
+
+/// A stored generation summary.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GenerationRow {
+    /// Run.
+    pub run_id: u64,
+    /// Generation, from 1.
+    pub generation: u32,
+    /// This generation's champion fitness.
+    pub champion_fitness: f64,
+    /// Best so far.
+    pub best_fitness: f64,
+    /// Mean fitness.
+    pub mean_fitness: f64,
+    /// Species.
+    pub species: u32,
+    /// Champion's modules.
+    pub champion_modules: u32,
+    /// Brains the champion used.
+    pub champion_brains_used: u32,
+    /// Evaluations in this generation.
+    pub evaluations: u64,
+    /// Champion genome id.
+    pub champion_id: u64,
+}
+
+/// A stored champion: its generation, genome JSON and brain steps per robot.
+pub type StoredChampion = (u32, String, Vec<Vec<u64>>);
+
+/// The SQLite store. Safe to share between threads.
+pub struct Store {
+    conn: Mutex<Connection>,
+    path: String,
+}
+
+const SCHEMA: &str = "
+CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE experiments (
+    id INTEGER PRIMARY KEY, name TEXT NOT NULL, seed INTEGER NOT NULL, toml TEXT NOT NULL,
+    created_ms INTEGER NOT NULL, cancelled INTEGER NOT NULL DEFAULT 0);
+CREATE TABLE runs (
+    id INTEGER PRIMARY KEY, experiment_id INTEGER NOT NULL REFERENCES experiments(id),
+    plan TEXT NOT NULL, domain TEXT NOT NULL, method TEXT NOT NULL, replicate INTEGER NOT NULL,
+    state TEXT NOT NULL, generation INTEGER NOT NULL DEFAULT 0, best_fitness REAL NOT NULL DEFAULT 0,
+    evaluations INTEGER NOT NULL DEFAULT 0, pause_reason TEXT NOT NULL DEFAULT '',
+    code_version TEXT NOT NULL, fingerprint TEXT NOT NULL, created_ms INTEGER NOT NULL);
+CREATE INDEX runs_by_experiment ON runs(experiment_id);
+CREATE TABLE generations (
+    run_id INTEGER NOT NULL REFERENCES runs(id), generation INTEGER NOT NULL,
+    champion_fitness REAL NOT NULL, best_fitness REAL NOT NULL, mean_fitness REAL NOT NULL,
+    species INTEGER NOT NULL, champion_modules INTEGER NOT NULL, champion_brains_used INTEGER NOT NULL,
+    evaluations INTEGER NOT NULL, champion_id INTEGER NOT NULL, champion_genome TEXT NOT NULL,
+    champion_brain_steps TEXT NOT NULL, PRIMARY KEY (run_id, generation));
+CREATE TABLE checkpoints (run_id INTEGER PRIMARY KEY REFERENCES runs(id), generation INTEGER NOT NULL, data BLOB NOT NULL);
+";
+
+fn now_ms() -> i64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_millis() as i64)
+}
+
+impl Store {
+    /// Opens (creating if absent) the database file, checks it and migrates it.
+    pub fn open(path: &Path) -> Result<Store, StoreError> {
+        let shown = path.display().to_string();
+        let err = |source| StoreError::Sqlite {
+            path: shown.clone(),
+            source,
+        };
+        let conn = Connection::open(path).map_err(err)?;
+        let corrupt = |e: rusqlite::Error| StoreError::Corrupt {
+            path: shown.clone(),
+            detail: e.to_string(),
+        };
+        conn.busy_timeout(std::time::Duration::from_secs(10))
+            .map_err(err)?;
+        let mode: String = conn
+            .query_row("PRAGMA journal_mode=WAL", [], |r| r.get(0))
+            .map_err(corrupt)?;
+        let _ = mode;
+        let check: String = conn
+            .query_row("PRAGMA quick_check", [], |r| r.get(0))
+            .map_err(corrupt)?;
+        if check != "ok" {
+            return Err(StoreError::Corrupt {
+                path: shown,
+                detail: check,
+            });
+        }
+        conn.execute_batch("PRAGMA foreign_keys=ON; PRAGMA synchronous=NORMAL;")
+            .map_err(err)?;
+        let store = Store {
+            conn: Mutex::new(conn),
+            path: shown,
+        };
+        store.migrate()?;
+        Ok(store)
+    }
+
+    fn err(&self) -> impl Fn(rusqlite::Error) -> StoreError + '_ {
+        move |source| StoreError::Sqlite {
+            path: self.path.clone(),
+            source,
+        }
+    }
+
+    fn migrate(&self) -> Result<(), StoreError> {
+        let conn = self.conn.lock().expect("store lock");
+        let tables: i64 = conn
+            .query_row(
+                "SELECT count(*) FROM sqlite_master WHERE type='table'",
+                [],
+                |r| r.get(0),
+            )
+            .map_err(self.err())?;
+        if tables == 0 {
+            conn.execute_batch(SCHEMA).map_err(self.err())?;
+            conn.execute(
+                "INSERT INTO meta (key, value) VALUES ('schema_version', ?1)",
+                [SCHEMA_VERSION.to_string()],
+            )
+            .map_err(self.err())?;
+            return Ok(());
+        }
+        let version: Option<String> = conn
+            .query_row(
+                "SELECT value FROM meta WHERE key='schema_version'",
+                [],
+                |r| r.get(0),
+            )
+            .optional()
+            .map_err(|e| StoreError::Corrupt {
+                path: self.path.clone(),
+                detail: format!("not an mbhyperneat database ({e})"),
+            })?;
+        let found: i64 =
+            version
+                .and_then(|v| v.parse().ok())
+                .ok_or_else(|| StoreError::Corrupt {
+                    path: self.path.clone(),
+                    detail: "no schema version".into(),
+                })?;
+        if found > SCHEMA_VERSION {
+            return Err(StoreError::TooNew {
+                path: self.path.clone(),
+                found,
+                expected: SCHEMA_VERSION,
+            });
+        }
+        // Future migrations from `found` up to SCHEMA_VERSION go here, one transaction each.
+        Ok(())
+    }
+
+    /// Creates an experiment and its runs (state running) in one transaction.
+    pub fn create_experiment(
+        &self,
+        name: &str,
+        seed: u64,
+        toml: &str,
+        plans: &[RunPlan],
+        code_version: &str,
+        fingerprint: &str,
+    ) -> Result<(u64, Vec<u64>), StoreError> {
+        let mut conn = self.conn.lock().expect("store lock");
+        let tx = conn.transaction().map_err(self.err())?;
+        let now = now_ms();
+        tx.execute(
+            "INSERT INTO experiments (name, seed, toml, created_ms) VALUES (?1, ?2, ?3, ?4)",
+            params![name, seed as i64, toml, now],
+        )
+        .map_err(self.err())?;
+        let exp = tx.last_insert_rowid() as u64;
+        let mut ids = Vec::with_capacity(plans.len());
+        {
+            let mut stmt = tx
+                .prepare(
+                    "INSERT INTO runs (experiment_id, plan, domain, method, replicate, state, code_version, fingerprint, created_ms)
+                     VALUES (?1, ?2, ?3, ?4, ?5, 'running', ?6, ?7, ?8)",
+                )
+                .map_err(self.err())?;
+            for p in plans {
+                let plan = serde_json::to_string(p).expect("plans serialise");
+                stmt.execute(params![
+                    exp as i64,
+                    plan,
+                    p.domain.as_str(),
+                    p.method.as_str(),
+                    p.replicate,
+                    code_version,
+                    fingerprint,
+                    now
+                ])
+                .map_err(self.err())?;
+                ids.push(tx.last_insert_rowid() as u64);
+            }
+        }
+        tx.commit().map_err(self.err())?;
+        Ok((exp, ids))
+    }
+
+    /// Records a completed generation, the run's new checkpoint and its state, atomically.
+    pub fn record_generation(
+        &self,
+        run_id: u64,
+        r: &GenerationRecord,
+        checkpoint: &[u8],
+        state: RunState,
+        evaluations_total: u64,
+    ) -> Result<(), StoreError> {
+        let mut conn = self.conn.lock().expect("store lock");
+        let tx = conn.transaction().map_err(self.err())?;
+        tx.execute(
+            "INSERT OR REPLACE INTO generations (run_id, generation, champion_fitness, best_fitness, mean_fitness,
+                species, champion_modules, champion_brains_used, evaluations, champion_id, champion_genome, champion_brain_steps)
+             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12)",
+            params![
+                run_id as i64,
+                r.generation,
+                r.champion_fitness,
+                r.best_fitness,
+                r.mean_fitness,
+                r.species as i64,
+                r.champion_modules as i64,
+                r.champion_brains_used as i64,
+                r.evaluations as i64,
+                r.champion_id as i64,
+                r.champion.to_json(),
+                serde_json::to_string(&r.champion_result.brain_steps).expect("brain steps serialise"),
+            ],
+        )
+        .map_err(self.err())?;
+        tx.execute(
+            "INSERT OR REPLACE INTO checkpoints (run_id, generation, data) VALUES (?1, ?2, ?3)",
+            params![run_id as i64, r.generation, checkpoint],
+        )
+        .map_err(self.err())?;
+        tx.execute(
+            "UPDATE runs SET generation = ?2, best_fitness = ?3, evaluations = ?4, state = ?5 WHERE id = ?1",
+            params![run_id as i64, r.generation, r.best_fitness, evaluations_total as i64, state.as_str()],
+        )
+        .map_err(self.err())?;
+        tx.commit().map_err(self.err())
+    }
+
+    /// Sets a run's state (and pause reason).
+    pub fn set_state(&self, run_id: u64, state: RunState, reason: &str) -> Result<(), StoreError> {
+        let conn = self.conn.lock().expect("store lock");
+        let n = conn
+            .execute(
+                "UPDATE runs SET state = ?2, pause_reason = ?3 WHERE id = ?1",
+                params![run_id as i64, state.as_str(), reason],
+            )
+            .map_err(self.err())?;
+        if n == 0 {
+            return Err(StoreError::NotFound {
+                what: "run",
+                id: run_id,
+            });
+        }
+        Ok(())
+    }
+
+    /// Marks an experiment cancelled.
+    pub fn cancel_experiment(&self, id: u64) -> Result<(), StoreError> {
+        let conn = self.conn.lock().expect("store lock");
+        let n = conn
+            .execute(
+                "UPDATE experiments SET cancelled = 1 WHERE id = ?1",
+                [id as i64],
+            )
+            .map_err(self.err())?;
+        if n == 0 {
+            return Err(StoreError::NotFound {
+                what: "experiment",
+                id,
+            });
+        }
+        Ok(())
+    }
+
+    /// The latest checkpoint of a run.
+    pub fn checkpoint(&self, run_id: u64) -> Result<Option<Vec<u8>>, StoreError> {
+        let conn = self.conn.lock().expect("store lock");
+        conn.query_row(
+            "SELECT data FROM checkpoints WHERE run_id = ?1",
+            [run_id as i64],
+            |r| r.get(0),
+        )
+        .optional()
+        .map_err(self.err())
+    }
+
+    const RUN_COLUMNS: &'static str =
+        "SELECT id, experiment_id, plan, state, generation, best_fitness, evaluations,
+        pause_reason, code_version, fingerprint FROM runs";
+
+    /// Reads the run rows of a query, parsing each plan, with the latest generation.
+    fn query_runs(
+        &self,
+        conn: &Connection,
+        filter: &str,
+        arg: Option<i64>,
+    ) -> Result<Vec<RunRow>, StoreError> {
+        type Raw = (
+            i64,
+            i64,
+            String,
+            String,
+            u32,
+            f64,
+            i64,
+            String,
+            String,
+            String,
+        );
+        let mut stmt = conn
+            .prepare(&format!("{} {filter} ORDER BY id", Self::RUN_COLUMNS))
+            .map_err(self.err())?;
+        let raw: Vec<Raw> = stmt
+            .query_map([arg], |r| {
+                Ok((
+                    r.get(0)?,
+                    r.get(1)?,
+                    r.get(2)?,
+                    r.get(3)?,
+                    r.get(4)?,
+                    r.get(5)?,
+                    r.get(6)?,
+                    r.get(7)?,
+                    r.get(8)?,
+                    r.get(9)?,
+                ))
+            })
+            .map_err(self.err())?
+            .collect::<Result<_, _>>()
+            .map_err(self.err())?;
+        raw.into_iter()
+            .map(
+                |(id, exp, plan, state, generation, best, evals, reason, code, fp)| {
+                    let id = id as u64;
+                    let plan = serde_json::from_str(&plan).map_err(|e| StoreError::Data {
+                        what: "plan",
+                        run: id,
+                        detail: e.to_string(),
+                    })?;
+                    Ok(RunRow {
+                        id,
+                        experiment_id: exp as u64,
+                        plan,
+                        state: RunState::parse(&state),
+                        generation,
+                        best_fitness: best,
+                        evaluations: evals as u64,
+                        pause_reason: reason,
+                        code_version: code,
+                        fingerprint: fp,
+                        last: Self::last_generation(conn, id).map_err(self.err())?,
+                    })
+                },
+            )
+            .collect()
+    }
+
+    /// Runs, optionally of one experiment, in id order, with their latest generation.
+    pub fn runs(&self, experiment: Option<u64>) -> Result<Vec<RunRow>, StoreError> {
+        let conn = self.conn.lock().expect("store lock");
+        self.query_runs(
+            &conn,
+            "WHERE (?1 IS NULL OR experiment_id = ?1)",
+            experiment.map(|e| e as i64),
+        )
+    }
+
+    /// One run.
+    pub fn run(&self, id: u64) -> Result<RunRow, StoreError> {
+        let conn = self.conn.lock().expect("store lock");
+        self.query_runs(&conn, "WHERE id = ?1", Some(id as i64))?
+            .pop()
+            .ok_or(StoreError::NotFound { what: "run", id })
+    }
+
+    fn last_generation(conn: &Connection, run: u64) -> rusqlite::Result<Option<GenerationRow>> {
+        conn.query_row(
+            &format!("{GENERATION_COLUMNS} WHERE run_id = ?1 ORDER BY generation DESC LIMIT 1"),
+            [run as i64],
+            generation_row,
+        )
+        .optional()
+    }
+
+    /// A run's generation summaries from `from` (inclusive), in order.
+    pub fn generations(&self, run: u64, from: u32) -> Result<Vec<GenerationRow>, StoreError> {
+        let conn = self.conn.lock().expect("store lock");
+        let mut stmt = conn
+            .prepare(&format!(
+                "{GENERATION_COLUMNS} WHERE run_id = ?1 AND generation >= ?2 ORDER BY generation"
+            ))
+            .map_err(self.err())?;
+        stmt.query_map(params![run as i64, from], generation_row)
+            .map_err(self.err())?
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(self.err())
+    }
+
+    /// The champion genome JSON and brain steps of a generation (0 = the latest).
+    pub fn champion(
+        &self,
+        run: u64,
+        generation: u32,
+    ) -> Result<Option<StoredChampion>, StoreError> {
+        let conn = self.conn.lock().expect("store lock");
+        let sql = if generation == 0 {
+            "SELECT generation, champion_genome, champion_brain_steps FROM generations WHERE run_id = ?1 AND ?2 = 0
+             ORDER BY generation DESC LIMIT 1"
+        } else {
+            "SELECT generation, champion_genome, champion_brain_steps FROM generations WHERE run_id = ?1 AND generation = ?2"
+        };
+        let row: Option<(u32, String, String)> = conn
+            .query_row(sql, params![run as i64, generation], |r| {
+                Ok((r.get(0)?, r.get(1)?, r.get(2)?))
+            })
+            .optional()
+            .map_err(self.err())?;
+        match row {
+            None => Ok(None),
+            Some((g, genome, steps)) => {
+                let steps = serde_json::from_str(&steps).map_err(|e| StoreError::Data {
+                    what: "brain steps",
+                    run,
+                    detail: e.to_string(),
+                })?;
+                Ok(Some((g, genome, steps)))
+            }
+        }
+    }
+
+    /// Experiments in id order, with run counts.
+    pub fn experiments(&self) -> Result<Vec<ExperimentRow>, StoreError> {
+        let conn = self.conn.lock().expect("store lock");
+        let mut stmt = conn
+            .prepare(
+                "SELECT e.id, e.name, e.seed, e.toml, e.created_ms, e.cancelled,
+                    (SELECT count(*) FROM runs r WHERE r.experiment_id = e.id),
+                    (SELECT count(*) FROM runs r WHERE r.experiment_id = e.id AND r.state = 'done')
+                 FROM experiments e ORDER BY e.id",
+            )
+            .map_err(self.err())?;
+        stmt.query_map([], |r| {
+            Ok(ExperimentRow {
+                id: r.get::<_, i64>(0)? as u64,
+                name: r.get(1)?,
+                seed: r.get::<_, i64>(2)? as u64,
+                toml: r.get(3)?,
+                created_ms: r.get(4)?,
+                cancelled: r.get::<_, i64>(5)? != 0,
+                runs_total: r.get(6)?,
+                runs_done: r.get(7)?,
+            })
+        })
+        .map_err(self.err())?
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(self.err())
+    }
+
+    /// Copies the database to `out` with SQLite's online backup (safe while serving).
+    pub fn backup(db: &Path, out: &Path) -> Result<(), StoreError> {
+        let shown = db.display().to_string();
+        let err = |source| StoreError::Sqlite {
+            path: shown.clone(),
+            source,
+        };
+        if !db.exists() {
+            return Err(StoreError::Sqlite {
+                path: shown.clone(),
+                source: rusqlite::Error::InvalidPath(db.to_path_buf()),
+            });
+        }
+        let src = Connection::open_with_flags(db, rusqlite::OpenFlags::SQLITE_OPEN_READ_ONLY)
+            .map_err(err)?;
+        let mut dst = Connection::open(out).map_err(|source| StoreError::Sqlite {
+            path: out.display().to_string(),
+            source,
+        })?;
+        let backup = rusqlite::backup::Backup::new(&src, &mut dst).map_err(err)?;
+        backup
+            .run_to_completion(256, std::time::Duration::from_millis(5), None)
+            .map_err(err)
+    }
+}
+
+const GENERATION_COLUMNS: &str =
+    "SELECT run_id, generation, champion_fitness, best_fitness, mean_fitness, species,
+    champion_modules, champion_brains_used, evaluations, champion_id FROM generations";
+
+fn generation_row(r: &rusqlite::Row<'_>) -> rusqlite::Result<GenerationRow> {
+    Ok(GenerationRow {
+        run_id: r.get::<_, i64>(0)? as u64,
+        generation: r.get(1)?,
+        champion_fitness: r.get(2)?,
+        best_fitness: r.get(3)?,
+        mean_fitness: r.get(4)?,
+        species: r.get(5)?,
+        champion_modules: r.get(6)?,
+        champion_brains_used: r.get(7)?,
+        evaluations: r.get::<_, i64>(8)? as u64,
+        champion_id: r.get::<_, i64>(9)? as u64,
+    })
+}

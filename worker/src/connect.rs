@@ -1,0 +1,429 @@
+//! `worker connect`: one Work session at a time with a master, evaluating
+//! leases on a thread pool outside the async runtime.
+//!
+//! The session sends Hello (protocol version, evaluation fingerprint,
+//! slots), then answers each Assign with a Result (or a Reject for a
+//! genome it cannot read) and sends a Heartbeat every interval the master
+//! asked for. When the master goes away the worker reconnects with
+//! exponential backoff and jitter; a refusal (wrong protocol, fingerprint
+//! or token) is final. On shutdown (SIGTERM) it finishes its live leases,
+//! sends their results and exits.
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex, mpsc as std_mpsc};
+use std::time::{Duration, Instant};
+
+use common::evaluate::evaluate;
+use common::genome::GenomeLimits;
+use common::wire::{self, PROTOCOL_VERSION, v1};
+use tokio::sync::{mpsc, watch};
+use tokio_stream::StreamExt;
+use tokio_stream::wrappers::ReceiverStream;
+use tonic::transport::{Certificate, Channel, ClientTlsConfig, Endpoint};
+use tonic::{Code, Request};
+
+/// How a worker connects.
+#[derive(Debug, Clone)]
+pub struct ConnectOptions {
+    /// The master's URL, e.g. `http://127.0.0.1:50051`.
+    pub url: String,
+    /// Genomes evaluated at once (threads).
+    pub slots: usize,
+    /// A name shown by `master workers`.
+    pub name: String,
+    /// Bearer token for the Work service.
+    pub token: Option<String>,
+    /// CA certificate (PEM) to verify a TLS master.
+    pub tls_ca: Option<PathBuf>,
+    /// Give up after this many failed connection attempts in a row (None: never).
+    pub max_attempts: Option<u32>,
+}
+
+/// Why the worker stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum ConnectError {
+    /// The master refused this worker for good.
+    #[error("master refused the worker: {0}")]
+    Refused(String),
+    /// Bad options.
+    #[error("{0}")]
+    Options(String),
+    /// No master could be reached.
+    #[error("could not reach the master at {url} after {attempts} attempts: {last}")]
+    Unreachable {
+        url: String,
+        attempts: u32,
+        last: String,
+    },
+}
+
+/// One genome to evaluate.
+struct Job {
+    lease: u64,
+    index: usize,
+    genome: v1::Genome,
+    domain: common::Domain,
+    method: common::Method,
+    profile: common::ProfileKind,
+}
+
+/// One finished genome.
+struct Done {
+    lease: u64,
+    index: usize,
+    outcome: Result<v1::Evaluation, String>,
+    micros: u64,
+}
+
+/// Evaluation threads fed from a channel; results come back to the async side.
+struct Pool {
+    jobs: std_mpsc::Sender<Job>,
+}
+
+impl Pool {
+    fn new(slots: usize, done: mpsc::UnboundedSender<Done>) -> Pool {
+        let (tx, rx) = std_mpsc::channel::<Job>();
+        let rx = Arc::new(Mutex::new(rx));
+        for i in 0..slots {
+            let rx = Arc::clone(&rx);
+            let done = done.clone();
+            std::thread::Builder::new()
+                .name(format!("eval-{i}"))
+                .spawn(move || {
+                    loop {
+                        let job = match rx.lock().map(|r| r.recv()) {
+                            Ok(Ok(job)) => job,
+                            _ => return,
+                        };
+                        let t = Instant::now();
+                        let outcome = wire::genome_from_wire(
+                            &job.genome,
+                            job.method,
+                            &GenomeLimits::default(),
+                        )
+                        .map_err(|e| e.to_string())
+                        .and_then(|g| {
+                            evaluate(&g, job.domain, job.method, job.profile, false)
+                                .map_err(|e| e.to_string())
+                        })
+                        .map(|e| wire::evaluation_to_wire(&e));
+                        let micros = t.elapsed().as_micros() as u64;
+                        if done
+                            .send(Done {
+                                lease: job.lease,
+                                index: job.index,
+                                outcome,
+                                micros,
+                            })
+                            .is_err()
+                        {
+                            return;
+                        }
+                    }
+                })
+                .expect("spawn an evaluation thread");
+        }
+        Pool { jobs: tx }
+    }
+}
+
+struct LeaseWork {
+    attempt: u32,
+    results: Vec<Option<v1::Evaluation>>,
+    left: usize,
+    micros: u64,
+    failed: Option<String>,
+}
+
+enum Ended {
+    /// Shut down on request (or drained): exit.
+    Stop,
+    /// The stream ended or failed: reconnect.
+    Lost(String),
+}
+
+fn worker_message(body: v1::worker_message::Body) -> v1::WorkerMessage {
+    v1::WorkerMessage { body: Some(body) }
+}
+
+async fn channel(opts: &ConnectOptions) -> Result<Channel, String> {
+    let mut ep = Endpoint::from_shared(opts.url.clone())
+        .map_err(|e| format!("bad master URL {}: {e}", opts.url))?;
+    ep = ep.connect_timeout(Duration::from_secs(5)).tcp_nodelay(true);
+    if let Some(ca) = &opts.tls_ca {
+        let pem =
+            std::fs::read(ca).map_err(|e| format!("cannot read --tls-ca {}: {e}", ca.display()))?;
+        ep = ep
+            .tls_config(ClientTlsConfig::new().ca_certificate(Certificate::from_pem(pem)))
+            .map_err(|e| format!("TLS: {e}"))?;
+    }
+    ep.connect().await.map_err(|e| {
+        format!(
+            "{e}: {}",
+            std::error::Error::source(&e).map_or(String::new(), |s| s.to_string())
+        )
+    })
+}
+
+/// Runs sessions until shutdown is signalled or the master refuses the worker.
+pub async fn run(
+    opts: ConnectOptions,
+    mut shutdown: watch::Receiver<bool>,
+) -> Result<(), ConnectError> {
+    if opts.slots == 0 {
+        return Err(ConnectError::Options("--slots must be at least 1".into()));
+    }
+    let fingerprint = tokio::task::spawn_blocking(common::fingerprint::fingerprint)
+        .await
+        .map_err(|e| ConnectError::Options(format!("fingerprint: {e}")))?;
+    let (done_tx, mut done_rx) = mpsc::unbounded_channel();
+    let pool = Pool::new(opts.slots, done_tx);
+    let mut backoff = Duration::from_millis(100);
+    let mut failures = 0u32;
+    let mut jitter = common::rng::RunRng::new(std::process::id() as u64 ^ opts.name.len() as u64);
+    loop {
+        if *shutdown.borrow() {
+            return Ok(());
+        }
+        match session(&opts, &fingerprint, &pool, &mut done_rx, &mut shutdown).await {
+            Ok(Ended::Stop) => return Ok(()),
+            Ok(Ended::Lost(why)) => {
+                tracing::warn!(reason = %why, "lost the master; reconnecting");
+                failures = 0;
+                backoff = Duration::from_millis(100);
+            }
+            Err(Refusal::Final(why)) => return Err(ConnectError::Refused(why)),
+            Err(Refusal::Retry(why)) => {
+                failures += 1;
+                if opts.max_attempts.is_some_and(|m| failures >= m) {
+                    return Err(ConnectError::Unreachable {
+                        url: opts.url.clone(),
+                        attempts: failures,
+                        last: why,
+                    });
+                }
+                tracing::info!(reason = %why, attempt = failures, "master not reachable; retrying");
+            }
+        }
+        let wait = backoff.mul_f64(0.5 + jitter.uniform());
+        backoff = (backoff * 2).min(Duration::from_secs(10));
+        tokio::select! {
+            _ = tokio::time::sleep(wait) => {}
+            _ = shutdown.changed() => return Ok(()),
+        }
+    }
+}
+
+enum Refusal {
+    Final(String),
+    Retry(String),
+}
+
+async fn session(
+    opts: &ConnectOptions,
+    fingerprint: &str,
+    pool: &Pool,
+    done_rx: &mut mpsc::UnboundedReceiver<Done>,
+    shutdown: &mut watch::Receiver<bool>,
+) -> Result<Ended, Refusal> {
+    let ch = channel(opts).await.map_err(Refusal::Retry)?;
+    let mut client = v1::work_client::WorkClient::new(ch).max_decoding_message_size(64 << 20);
+    let (out_tx, out_rx) = mpsc::channel::<v1::WorkerMessage>(64);
+    let hello = v1::Hello {
+        protocol_version: PROTOCOL_VERSION,
+        fingerprint: fingerprint.to_string(),
+        slots: opts.slots as u32,
+        name: opts.name.clone(),
+        code_version: env!("CARGO_PKG_VERSION").to_string(),
+    };
+    out_tx
+        .send(worker_message(v1::worker_message::Body::Hello(hello)))
+        .await
+        .map_err(|e| Refusal::Retry(e.to_string()))?;
+    let mut req = Request::new(ReceiverStream::new(out_rx));
+    if let Some(t) = &opts.token {
+        let v = format!("Bearer {t}")
+            .parse()
+            .map_err(|_| Refusal::Final("the token is not a valid header value".into()))?;
+        req.metadata_mut().insert("authorization", v);
+    }
+    let mut inbound = match client.session(req).await {
+        Ok(r) => r.into_inner(),
+        Err(s) => return Err(classify(s)),
+    };
+    let welcome = match inbound.next().await {
+        Some(Ok(v1::MasterMessage {
+            body: Some(v1::master_message::Body::Welcome(w)),
+        })) => w,
+        Some(Ok(_)) => {
+            return Err(Refusal::Retry(
+                "the master did not start with Welcome".into(),
+            ));
+        }
+        Some(Err(s)) => return Err(classify(s)),
+        None => {
+            return Err(Refusal::Retry(
+                "the master closed the stream before Welcome".into(),
+            ));
+        }
+    };
+    tracing::info!(worker_id = %welcome.worker_id, url = %opts.url, "connected");
+    let mut heartbeat = tokio::time::interval(Duration::from_millis(
+        welcome.heartbeat_ms.clamp(100, 60_000) as u64,
+    ));
+    let mut leases: HashMap<u64, LeaseWork> = HashMap::new();
+    let mut draining = false;
+    loop {
+        if draining && leases.is_empty() {
+            return Ok(Ended::Stop);
+        }
+        tokio::select! {
+            msg = inbound.next() => match msg {
+                Some(Ok(m)) => match m.body {
+                    Some(v1::master_message::Body::Assign(a)) => {
+                        if draining {
+                            continue;
+                        }
+                        match accept(a, pool, &mut leases) {
+                            Ok(Some(answer)) => {
+                                if out_tx.send(answer).await.is_err() {
+                                    return Ok(Ended::Lost("the stream to the master closed".into()));
+                                }
+                            }
+                            Ok(None) => {}
+                            Err(why) => return Ok(Ended::Lost(why)),
+                        }
+                    }
+                    Some(v1::master_message::Body::Revoke(r)) => {
+                        leases.remove(&r.lease_id);
+                    }
+                    Some(v1::master_message::Body::Drain(d)) => {
+                        tracing::info!(reason = %d.reason, "master asked to drain");
+                        draining = true;
+                    }
+                    _ => {}
+                },
+                Some(Err(s)) => {
+                    return match classify(s) {
+                        Refusal::Final(why) => Err(Refusal::Final(why)),
+                        Refusal::Retry(why) => Ok(Ended::Lost(why)),
+                    };
+                }
+                None => return Ok(Ended::Lost("the master closed the stream".into())),
+            },
+            Some(d) = done_rx.recv() => {
+                let Some(work) = leases.get_mut(&d.lease) else { continue };
+                work.micros += d.micros;
+                match d.outcome {
+                    Ok(e) => work.results[d.index] = Some(e),
+                    Err(why) => work.failed = Some(why),
+                }
+                work.left -= 1;
+                if work.left == 0 {
+                    let work = leases.remove(&d.lease).expect("present");
+                    let body = match work.failed {
+                        Some(reason) => v1::worker_message::Body::Reject(v1::Reject { lease_id: d.lease, attempt: work.attempt, reason }),
+                        None => v1::worker_message::Body::Result(v1::Result {
+                            lease_id: d.lease,
+                            attempt: work.attempt,
+                            evaluations: work
+                                .results
+                                .into_iter()
+                                .enumerate()
+                                .map(|(i, e)| v1::GenomeResult { index: i as u32, evaluation: e })
+                                .collect(),
+                            busy_micros: work.micros,
+                        }),
+                    };
+                    if out_tx.send(worker_message(body)).await.is_err() {
+                        return Ok(Ended::Lost("the stream to the master closed".into()));
+                    }
+                }
+            }
+            _ = heartbeat.tick() => {
+                let hb = v1::Heartbeat { lease_ids: leases.keys().copied().collect() };
+                if out_tx.send(worker_message(v1::worker_message::Body::Heartbeat(hb))).await.is_err() {
+                    return Ok(Ended::Lost("the stream to the master closed".into()));
+                }
+            }
+            _ = shutdown.changed(), if !draining => {
+                tracing::info!(live_leases = leases.len(), "shutting down: finishing live leases");
+                draining = true;
+            }
+        }
+    }
+}
+
+/// Queues an Assign's genomes; an Assign that cannot be read is answered at once with a Reject.
+fn accept(
+    a: v1::Assign,
+    pool: &Pool,
+    leases: &mut HashMap<u64, LeaseWork>,
+) -> Result<Option<v1::WorkerMessage>, String> {
+    let n = a.genomes.len();
+    let parsed = (|| {
+        Ok::<_, wire::BadEnum>((
+            wire::domain_from_wire(a.domain, "Assign.domain")?,
+            wire::method_from_wire(a.method, "Assign.method")?,
+            wire::profile_from_wire(a.profile, "Assign.profile")?,
+        ))
+    })();
+    let (domain, method, profile) = match parsed {
+        Ok(p) => p,
+        Err(e) => {
+            let reject = v1::Reject {
+                lease_id: a.lease_id,
+                attempt: a.attempt,
+                reason: e.to_string(),
+            };
+            return Ok(Some(worker_message(v1::worker_message::Body::Reject(
+                reject,
+            ))));
+        }
+    };
+    if n == 0 {
+        let empty = v1::Result {
+            lease_id: a.lease_id,
+            attempt: a.attempt,
+            evaluations: vec![],
+            busy_micros: 0,
+        };
+        return Ok(Some(worker_message(v1::worker_message::Body::Result(
+            empty,
+        ))));
+    }
+    leases.insert(
+        a.lease_id,
+        LeaseWork {
+            attempt: a.attempt,
+            results: vec![None; n],
+            left: n,
+            micros: 0,
+            failed: None,
+        },
+    );
+    for (index, genome) in a.genomes.into_iter().enumerate() {
+        pool.jobs
+            .send(Job {
+                lease: a.lease_id,
+                index,
+                genome,
+                domain,
+                method,
+                profile,
+            })
+            .map_err(|_| "the evaluation threads stopped".to_string())?;
+    }
+    Ok(None)
+}
+
+fn classify(s: tonic::Status) -> Refusal {
+    match s.code() {
+        Code::FailedPrecondition
+        | Code::Unauthenticated
+        | Code::PermissionDenied
+        | Code::InvalidArgument => Refusal::Final(format!("{:?}: {}", s.code(), s.message())),
+        _ => Refusal::Retry(format!("{:?}: {}", s.code(), s.message())),
+    }
+}
