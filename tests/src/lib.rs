@@ -1,1 +1,256 @@
-//! Helpers for the end-to-end tests: locating and running the real binaries.
+//! Helpers for the end-to-end tests: the real `master` and `worker`
+//! binaries as child processes, temporary directories, free ports, and the
+//! run histories read back from a master's SQLite file.
+
+use std::net::TcpListener;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::time::{Duration, Instant};
+
+/// A built binary of the workspace (`master` or `worker`), next to the test executable.
+pub fn bin(name: &str) -> PathBuf {
+    let exe = std::env::current_exe().expect("test executable");
+    let dir = exe.parent().and_then(Path::parent).expect("target dir");
+    let p = dir.join(name);
+    assert!(
+        p.exists(),
+        "{} is not built; run `cargo build --bins` (cargo test builds it)",
+        p.display()
+    );
+    p
+}
+
+/// The repository root.
+pub fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("repo root")
+        .to_path_buf()
+}
+
+/// A directory removed when dropped.
+pub struct TempDir(pub PathBuf);
+
+static COUNTER: AtomicU32 = AtomicU32::new(0);
+
+impl TempDir {
+    /// A fresh directory.
+    pub fn new(tag: &str) -> TempDir {
+        let n = COUNTER.fetch_add(1, Ordering::SeqCst);
+        let p = std::env::temp_dir().join(format!("mbh-e2e-{tag}-{}-{n}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&p);
+        std::fs::create_dir_all(&p).expect("create temp dir");
+        TempDir(p)
+    }
+
+    /// A path inside.
+    pub fn join(&self, name: &str) -> PathBuf {
+        self.0.join(name)
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// A child process killed (SIGKILL) when dropped.
+pub struct Proc {
+    /// The child.
+    pub child: Child,
+    /// For messages.
+    pub name: String,
+}
+
+impl Proc {
+    /// Starts a binary with arguments, output to `log`.
+    pub fn start(binary: &str, args: &[&str], log: &Path) -> Proc {
+        let out = std::fs::File::create(log).expect("log file");
+        let err = out.try_clone().expect("log file");
+        let child = Command::new(bin(binary))
+            .args(args)
+            .stdin(Stdio::null())
+            .stdout(out)
+            .stderr(err)
+            .spawn()
+            .expect("spawn");
+        Proc {
+            child,
+            name: format!("{binary} {}", args.join(" ")),
+        }
+    }
+
+    /// SIGKILL.
+    pub fn kill(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+
+    /// Sends a signal by number (15 = SIGTERM).
+    pub fn signal(&self, sig: i32) {
+        let _ = Command::new("kill")
+            .arg(format!("-{sig}"))
+            .arg(self.child.id().to_string())
+            .status();
+    }
+
+    /// Waits for the process to exit, up to `timeout`.
+    pub fn wait_exit(&mut self, timeout: Duration) -> Option<std::process::ExitStatus> {
+        let end = Instant::now() + timeout;
+        while Instant::now() < end {
+            if let Ok(Some(s)) = self.child.try_wait() {
+                return Some(s);
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        None
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        self.kill();
+    }
+}
+
+/// A free loopback port.
+pub fn free_port() -> u16 {
+    TcpListener::bind("127.0.0.1:0")
+        .expect("bind")
+        .local_addr()
+        .expect("addr")
+        .port()
+}
+
+/// Polls `f` until it holds or `timeout` passes.
+pub fn wait_until(timeout: Duration, what: &str, mut f: impl FnMut() -> bool) {
+    let end = Instant::now() + timeout;
+    while Instant::now() < end {
+        if f() {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    panic!("timed out after {timeout:?} waiting for {what}");
+}
+
+/// Runs a binary to completion.
+pub fn run(binary: &str, args: &[&str]) -> Output {
+    Command::new(bin(binary))
+        .args(args)
+        .stdin(Stdio::null())
+        .output()
+        .expect("run")
+}
+
+/// Starts `master serve` on `port` with `db`, and waits until it answers.
+pub fn start_master(dir: &TempDir, port: u16, db: &Path, extra: &[&str], log: &str) -> Proc {
+    let listen = format!("127.0.0.1:{port}");
+    let mut args = vec![
+        "serve",
+        "--listen",
+        &listen,
+        "--db",
+        db.to_str().expect("utf-8 path"),
+    ];
+    args.extend_from_slice(extra);
+    let p = Proc::start("master", &args, &dir.join(log));
+    wait_until(Duration::from_secs(30), "the master to listen", || {
+        std::net::TcpStream::connect(("127.0.0.1", port)).is_ok()
+    });
+    p
+}
+
+/// Starts `worker connect` with one slot.
+pub fn start_worker(dir: &TempDir, port: u16, name: &str, extra: &[&str]) -> Proc {
+    let url = format!("http://127.0.0.1:{port}");
+    let mut args = vec!["connect", &url, "--slots", "1", "--name", name];
+    args.extend_from_slice(extra);
+    Proc::start("worker", &args, &dir.join(&format!("{name}.log")))
+}
+
+/// One generation of one run as stored: (domain, method, replicate, generation,
+/// champion fitness bits, champion genome JSON).
+pub type HistoryRow = (String, String, u32, u32, u64, String);
+
+/// Every stored generation, ordered by domain, method, replicate, generation.
+pub fn history(db: &Path) -> Vec<HistoryRow> {
+    let c = rusqlite::Connection::open_with_flags(db, rusqlite::OpenFlags::SQLITE_OPEN_READ_ONLY)
+        .expect("open db");
+    let mut s = c
+        .prepare(
+            "SELECT r.domain, r.method, r.replicate, g.generation, g.champion_fitness, g.champion_genome
+             FROM generations g JOIN runs r ON r.id = g.run_id ORDER BY r.domain, r.method, r.replicate, g.generation",
+        )
+        .expect("query");
+    s.query_map([], |r| {
+        Ok((
+            r.get(0)?,
+            r.get(1)?,
+            r.get(2)?,
+            r.get(3)?,
+            r.get::<_, f64>(4)?.to_bits(),
+            r.get(5)?,
+        ))
+    })
+    .expect("rows")
+    .collect::<Result<_, _>>()
+    .expect("rows")
+}
+
+/// Runs in the database and how many are done.
+pub fn runs_done(db: &Path) -> (u32, u32) {
+    let Ok(c) =
+        rusqlite::Connection::open_with_flags(db, rusqlite::OpenFlags::SQLITE_OPEN_READ_ONLY)
+    else {
+        return (0, 0);
+    };
+    c.query_row(
+        "SELECT count(*), coalesce(sum(state = 'done'), 0) FROM runs",
+        [],
+        |r| Ok((r.get(0)?, r.get(1)?)),
+    )
+    .unwrap_or((0, 0))
+}
+
+/// The highest stored generation of any run.
+pub fn max_generation(db: &Path) -> u32 {
+    let Ok(c) =
+        rusqlite::Connection::open_with_flags(db, rusqlite::OpenFlags::SQLITE_OPEN_READ_ONLY)
+    else {
+        return 0;
+    };
+    c.query_row(
+        "SELECT coalesce(max(generation), 0) FROM generations",
+        [],
+        |r| r.get(0),
+    )
+    .unwrap_or(0)
+}
+
+/// The history of an experiment run standalone (`master run`) with `workers` local workers.
+pub fn standalone_history(dir: &TempDir, toml: &Path, workers: usize) -> Vec<HistoryRow> {
+    let db = dir.join(&format!("standalone-{workers}.sqlite"));
+    let out = dir.join("out");
+    let o = run(
+        "master",
+        &[
+            "run",
+            toml.to_str().expect("utf-8"),
+            "--local-workers",
+            &workers.to_string(),
+            "--db",
+            db.to_str().expect("utf-8"),
+            "--out",
+            out.to_str().expect("utf-8"),
+        ],
+    );
+    assert!(
+        o.status.success(),
+        "master run failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    history(&db)
+}

@@ -38,6 +38,27 @@ enum Command {
         #[arg(long)]
         trajectory: bool,
     },
+    /// Connect to a master and evaluate its leases until stopped (SIGTERM
+    /// finishes the live leases first).
+    Connect {
+        /// The master's URL, e.g. http://127.0.0.1:50051 (https:// with --tls-ca).
+        url: String,
+        /// Genomes evaluated at once (default: the available cores).
+        #[arg(long)]
+        slots: Option<usize>,
+        /// A name shown by `master workers` (default: host and process id).
+        #[arg(long)]
+        name: Option<String>,
+        /// File holding the master's bearer token.
+        #[arg(long)]
+        token_file: Option<PathBuf>,
+        /// CA certificate (PEM) to verify a TLS master.
+        #[arg(long)]
+        tls_ca: Option<PathBuf>,
+        /// Log format: text or json.
+        #[arg(long, default_value = "text")]
+        log_format: String,
+    },
     /// Print the evaluation fingerprint (a hash of fixed evaluations in both profiles).
     Fingerprint,
     /// Measure evaluation speed on deterministic sample genomes (one core).
@@ -112,6 +133,64 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 "{}",
                 serde_json::to_string(&e).context("serialising the evaluation")?
             );
+        }
+        Command::Connect {
+            url,
+            slots,
+            name,
+            token_file,
+            tls_ca,
+            log_format,
+        } => {
+            let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+            let b = tracing_subscriber::fmt()
+                .with_env_filter(filter)
+                .with_writer(std::io::stderr);
+            match log_format.as_str() {
+                "json" => b.json().init(),
+                "text" => b.init(),
+                other => anyhow::bail!("--log-format must be text or json, not '{other}'"),
+            }
+            let slots = slots
+                .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+            let token = match token_file {
+                Some(p) => {
+                    let t = std::fs::read_to_string(&p)
+                        .with_context(|| format!("cannot read token file {}", p.display()))?;
+                    let t = t.trim().to_string();
+                    anyhow::ensure!(!t.is_empty(), "token file {} is empty", p.display());
+                    Some(t)
+                }
+                None => None,
+            };
+            let host = std::env::var("HOSTNAME").unwrap_or_else(|_| "worker".into());
+            let opts = worker::connect::ConnectOptions {
+                url,
+                slots,
+                name: name.unwrap_or_else(|| format!("{host}-{}", std::process::id())),
+                token,
+                tls_ca,
+                max_attempts: None,
+            };
+            let rt = tokio::runtime::Builder::new_multi_thread()
+                .worker_threads(2)
+                .enable_all()
+                .build()?;
+            rt.block_on(async move {
+                let (tx, rx) = tokio::sync::watch::channel(false);
+                tokio::spawn(async move {
+                    let mut term =
+                        tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
+                            .expect("SIGTERM handler");
+                    tokio::select! {
+                        _ = term.recv() => {}
+                        _ = tokio::signal::ctrl_c() => {}
+                    }
+                    let _ = tx.send(true);
+                });
+                worker::connect::run(opts, rx).await
+            })?;
         }
         Command::Fingerprint => println!("{}", common::fingerprint::fingerprint()),
         Command::Bench {
