@@ -629,6 +629,17 @@ impl Scheduler {
         }
     }
 
+    /// Ends every worker's stream with `status` (its leases are requeued).
+    pub fn close_all(&mut self, status: tonic::Status) {
+        let ids: Vec<u64> = self.workers.keys().copied().collect();
+        for id in ids {
+            if let Some(w) = self.workers.get(&id) {
+                let _ = w.outbox.try_send(Err(status.clone()));
+            }
+            self.disconnect(id);
+        }
+    }
+
     /// Asks every worker to drain (finish live leases, take no more).
     pub fn drain_all(&mut self, reason: &str) {
         for w in self.workers.values() {

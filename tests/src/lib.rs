@@ -52,6 +52,11 @@ impl TempDir {
 
 impl Drop for TempDir {
     fn drop(&mut self) {
+        // Kept for post-mortems when the test failed (or MBH_KEEP_TEST_DIRS is set).
+        if std::thread::panicking() || std::env::var_os("MBH_KEEP_TEST_DIRS").is_some() {
+            eprintln!("test files kept in {}", self.0.display());
+            return;
+        }
         let _ = std::fs::remove_dir_all(&self.0);
     }
 }

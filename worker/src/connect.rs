@@ -273,10 +273,18 @@ async fn session(
         welcome.heartbeat_ms.clamp(100, 60_000) as u64,
     ));
     let mut leases: HashMap<u64, LeaseWork> = HashMap::new();
+    // Draining: take no new leases, finish the live ones. A drain asked by
+    // the master (it is shutting down) ends the session and reconnects; one
+    // asked by this process (SIGTERM) ends the worker.
     let mut draining = false;
+    let mut stopping = false;
     loop {
         if draining && leases.is_empty() {
-            return Ok(Ended::Stop);
+            return Ok(if stopping {
+                Ended::Stop
+            } else {
+                Ended::Lost("the master drained this worker".into())
+            });
         }
         tokio::select! {
             msg = inbound.next() => match msg {
@@ -347,9 +355,10 @@ async fn session(
                     return Ok(Ended::Lost("the stream to the master closed".into()));
                 }
             }
-            _ = shutdown.changed(), if !draining => {
+            _ = shutdown.changed(), if !stopping => {
                 tracing::info!(live_leases = leases.len(), "shutting down: finishing live leases");
                 draining = true;
+                stopping = true;
             }
         }
     }

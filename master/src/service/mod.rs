@@ -298,6 +298,19 @@ impl Master {
             .drain_all("the master is shutting down");
     }
 
+    /// Whether the master is shutting down.
+    pub fn is_draining(&self) -> bool {
+        self.draining.load(Ordering::SeqCst)
+    }
+
+    /// Ends every worker session (they reconnect elsewhere or later).
+    pub fn close_sessions(&self) {
+        self.sched
+            .lock()
+            .expect("scheduler lock")
+            .close_all(tonic::Status::unavailable("the master is shutting down"));
+    }
+
     /// Leases still out.
     pub fn live_leases(&self) -> usize {
         self.sched.lock().expect("scheduler lock").live_leases()
@@ -394,8 +407,10 @@ pub async fn serve(
         while drain_master.live_leases() > 0 && Instant::now() < deadline {
             tokio::time::sleep(Duration::from_millis(100)).await;
         }
-        // Let the last generation's write finish.
+        // Let the last generation's write finish, then end the sessions so
+        // the graceful shutdown does not wait on open streams.
         tokio::time::sleep(Duration::from_millis(300)).await;
+        drain_master.close_sessions();
         let _ = stop_tx.send(());
     };
     tokio::spawn(signal);

@@ -44,6 +44,9 @@ impl v1::work_server::Work for WorkService {
         req: Request<Streaming<v1::WorkerMessage>>,
     ) -> Result<Response<MasterStream>, Status> {
         super::auth::check(self.master.token.as_deref(), &req)?;
+        if self.master.is_draining() {
+            return Err(Status::unavailable("the master is shutting down"));
+        }
         let mut inbound = req.into_inner();
         let first = inbound
             .message()
