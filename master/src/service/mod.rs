@@ -346,6 +346,21 @@ impl Master {
     }
 }
 
+/// Accepted connections with TCP_NODELAY: leases and results are small
+/// messages, and Nagle's algorithm with delayed ACKs would add ~40 ms to
+/// every round trip (measured: workers idle half the time without it).
+fn incoming(
+    listener: TcpListener,
+) -> impl tokio_stream::Stream<Item = std::io::Result<tokio::net::TcpStream>> {
+    use tokio_stream::StreamExt;
+    TcpListenerStream::new(listener).map(|s| {
+        if let Ok(s) = &s {
+            let _ = s.set_nodelay(true);
+        }
+        s
+    })
+}
+
 /// Serves until `shutdown` resolves, then drains (bounded) and returns.
 pub async fn serve(
     master: Arc<Master>,
@@ -420,7 +435,7 @@ pub async fn serve(
         .add_service(reflection_v1alpha)
         .add_service(control)
         .add_service(work)
-        .serve_with_incoming_shutdown(TcpListenerStream::new(listener), async {
+        .serve_with_incoming_shutdown(incoming(listener), async {
             let _ = stop_rx.await;
         })
         .await
