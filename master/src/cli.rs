@@ -370,26 +370,36 @@ pub async fn main(cli: Cli) -> anyhow::Result<()> {
         } => {
             let toml = std::fs::read_to_string(&file)
                 .with_context(|| format!("cannot read {}", file.display()))?;
-            if dry_run {
-                ExperimentSpec::parse(&toml)
+            let runs: Vec<v1::RunSpec> = if dry_run {
+                // Validated and planned here: no master needed.
+                let spec = ExperimentSpec::parse(&toml)
                     .map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))?;
-            }
-            let mut c = control_client(&client).await?;
-            let r = c
-                .create_experiment(v1::CreateExperimentRequest { toml, dry_run })
-                .await
-                .map_err(status_error)?
-                .into_inner();
-            if dry_run {
-                println!("{} runs would be created:", r.runs.len());
+                let plans = spec
+                    .plan()
+                    .map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))?;
+                println!("{} runs would be created:", plans.len());
+                plans
+                    .iter()
+                    .map(|p| crate::service::control::spec_of(0, p))
+                    .collect()
             } else {
+                let mut c = control_client(&client).await?;
+                let r = c
+                    .create_experiment(v1::CreateExperimentRequest {
+                        toml,
+                        dry_run: false,
+                    })
+                    .await
+                    .map_err(status_error)?
+                    .into_inner();
                 println!(
                     "experiment {} created with {} runs:",
                     r.experiment_id,
                     r.runs.len()
                 );
-            }
-            for s in &r.runs {
+                r.runs
+            };
+            for s in &runs {
                 let (d, m) = names(s);
                 println!(
                     "  run {:>5}  {:<12} {:<4} replicate {:>3}  population {:>4}  generations {}  seed {:#018x}",

@@ -51,7 +51,7 @@ impl Default for SchedulerConfig {
             deadline_factor: 4.0,
             batch_seconds: 0.25,
             max_batch: 64,
-            in_flight_per_slot: 2,
+            in_flight_per_slot: 128,
         }
     }
 }

@@ -54,7 +54,8 @@ fn store_status(e: StoreError) -> Status {
     }
 }
 
-fn spec_of(id: u64, p: &RunPlan) -> v1::RunSpec {
+/// The wire form of a run plan.
+pub fn spec_of(id: u64, p: &RunPlan) -> v1::RunSpec {
     v1::RunSpec {
         run_id: id,
         domain: v1::Domain::from(p.domain) as i32,
