@@ -389,6 +389,13 @@ impl Scheduler {
             .map(|w| w.id)
             .collect();
         for &id in &gone {
+            // End its stream too: a worker that was only cut off (not dead)
+            // then notices, reconnects and gets work again.
+            if let Some(w) = self.workers.get(&id) {
+                let _ = w.outbox.try_send(Err(tonic::Status::unavailable(
+                    "no message for 3 heartbeat intervals",
+                )));
+            }
             self.disconnect(id);
         }
         gone

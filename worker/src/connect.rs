@@ -150,7 +150,13 @@ fn worker_message(body: v1::worker_message::Body) -> v1::WorkerMessage {
 async fn channel(opts: &ConnectOptions) -> Result<Channel, String> {
     let mut ep = Endpoint::from_shared(opts.url.clone())
         .map_err(|e| format!("bad master URL {}: {e}", opts.url))?;
-    ep = ep.connect_timeout(Duration::from_secs(5)).tcp_nodelay(true);
+    // Keepalives detect a connection that died silently (a cut network).
+    ep = ep
+        .connect_timeout(Duration::from_secs(5))
+        .tcp_nodelay(true)
+        .http2_keep_alive_interval(Duration::from_secs(5))
+        .keep_alive_timeout(Duration::from_secs(10))
+        .keep_alive_while_idle(true);
     if let Some(ca) = &opts.tls_ca {
         let pem =
             std::fs::read(ca).map_err(|e| format!("cannot read --tls-ca {}: {e}", ca.display()))?;
