@@ -31,6 +31,9 @@ fi
 step "goldens with the platform libm (--no-default-features)"
 cargo test -p common --no-default-features --test golden --test change_detectors
 
+step "compose cluster in Docker (deploy/test-compose.sh; skips without Docker)"
+bash deploy/test-compose.sh
+
 step "benches build and run once (no timing)"
 cargo bench -p common --bench evaluate -- --test >/dev/null
 echo "benches ok"
