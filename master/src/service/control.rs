@@ -54,6 +54,19 @@ fn store_status(e: StoreError) -> Status {
     }
 }
 
+/// The wire form of an experiment row.
+fn experiment_to_wire(e: crate::store::ExperimentRow) -> v1::Experiment {
+    v1::Experiment {
+        experiment_id: e.id,
+        name: e.name,
+        seed: e.seed,
+        runs_total: e.runs_total,
+        runs_done: e.runs_done,
+        created_unix_ms: e.created_ms,
+        cancelled: e.cancelled,
+    }
+}
+
 /// The wire form of a run plan.
 pub fn spec_of(id: u64, p: &RunPlan) -> v1::RunSpec {
     v1::RunSpec {
@@ -203,18 +216,7 @@ impl v1::control_server::Control for ControlService {
     ) -> Result<Response<v1::ListExperimentsResponse>, Status> {
         let rows = self.master.store.experiments().map_err(store_status)?;
         Ok(Response::new(v1::ListExperimentsResponse {
-            experiments: rows
-                .into_iter()
-                .map(|e| v1::Experiment {
-                    experiment_id: e.id,
-                    name: e.name,
-                    seed: e.seed,
-                    runs_total: e.runs_total,
-                    runs_done: e.runs_done,
-                    created_unix_ms: e.created_ms,
-                    cancelled: e.cancelled,
-                })
-                .collect(),
+            experiments: rows.into_iter().map(experiment_to_wire).collect(),
         }))
     }
 
@@ -442,15 +444,7 @@ impl v1::control_server::Control for ControlService {
             .into_iter()
             .find(|e| e.id == id)
             .ok_or_else(|| Status::not_found(format!("experiment {id} does not exist")))?;
-        Ok(Response::new(v1::Experiment {
-            experiment_id: e.id,
-            name: e.name,
-            seed: e.seed,
-            runs_total: e.runs_total,
-            runs_done: e.runs_done,
-            created_unix_ms: e.created_ms,
-            cancelled: e.cancelled,
-        }))
+        Ok(Response::new(experiment_to_wire(e)))
     }
 
     async fn list_workers(
