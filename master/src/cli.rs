@@ -155,6 +155,12 @@ pub enum Command {
         #[command(flatten)]
         client: ClientArgs,
     },
+    /// The paper's tests on your own data: CSV of group,value -> JSON
+    /// (Kruskal-Wallis, pairwise Mann-Whitney U, Bonferroni).
+    Stats {
+        /// The CSV file.
+        file: PathBuf,
+    },
     /// Copy a database with SQLite's online backup (safe while serving).
     Backup {
         /// The database.
@@ -501,6 +507,16 @@ pub async fn main(cli: Cli) -> anyhow::Result<()> {
                 bail!("master is not serving (status {})", r.status);
             }
             println!("serving");
+        }
+        Command::Stats { file } => {
+            let text = std::fs::read_to_string(&file)
+                .with_context(|| format!("cannot read {}", file.display()))?;
+            let groups = crate::report::stats::parse_groups(&text)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))?;
+            println!(
+                "{}",
+                serde_json::to_string_pretty(&crate::report::stats::analyse(&groups))?
+            );
         }
         Command::Backup { db, out } => {
             if out.exists() {

@@ -6,6 +6,7 @@ pub mod evolve;
 pub mod experiment;
 pub mod metrics;
 pub mod neat;
+pub mod report;
 pub mod run;
 pub mod scheduler;
 pub mod service;

@@ -1,0 +1,3 @@
+//! The paper's analysis: statistics (and, as they land, figures, tables and replay).
+
+pub mod stats;
