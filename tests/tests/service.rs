@@ -453,4 +453,25 @@ fn bad_inputs_get_the_right_status_and_change_nothing() {
     });
     // No generation was applied from the bad results.
     assert_eq!(counts(&db), (1, 4, 0));
+    // A message above the 16 MiB limit gets tonic's own status; nothing is stored.
+    rt.block_on(async {
+        let ch = tonic::transport::Channel::from_shared(format!("http://127.0.0.1:{port}"))
+            .unwrap()
+            .connect()
+            .await
+            .unwrap();
+        let mut c = v1::control_client::ControlClient::new(ch).max_encoding_message_size(64 << 20);
+        let mut req = Request::new(v1::CreateExperimentRequest {
+            toml: "#".repeat(17 << 20),
+            dry_run: false,
+        });
+        req.metadata_mut()
+            .insert("authorization", "Bearer s3cret-token".parse().unwrap());
+        let e = c.create_experiment(req).await.unwrap_err();
+        assert!(
+            matches!(e.code(), Code::OutOfRange | Code::ResourceExhausted),
+            "{e:?}"
+        );
+    });
+    assert_eq!(counts(&db), (1, 4, 0));
 }
