@@ -101,9 +101,13 @@ for s in mbhyperneat.v1.Control mbhyperneat.v1.Work grpc.health.v1.Health; do
 done
 
 say "submitting experiments/smoke.toml"
-$M submit experiments/smoke.toml --addr "$addr" --token-file "$work/token" | head -1
+# (Outputs are captured, not piped into head or grep -q: under pipefail a
+# writer killed by SIGPIPE would fail the script.)
+submitted=$($M submit experiments/smoke.toml --addr "$addr" --token-file "$work/token")
+echo "${submitted%%$'\n'*}"
 runs=$($M status --addr "$addr" | awk 'NR > 1' | wc -l)
-grpcurl -plaintext -d '{"run_id": 1}' "127.0.0.1:$port" mbhyperneat.v1.Control/GetRun | grep -q '"state": "RUN_STATE_RUNNING"'
+run1=$(grpcurl -plaintext -d '{"run_id": 1}' "127.0.0.1:$port" mbhyperneat.v1.Control/GetRun)
+grep -q '"state": "RUN_STATE_RUNNING"' <<<"$run1" || { say "GetRun does not show run 1 running: $run1"; exit 1; }
 
 generation() { grpcurl -plaintext -d '{"run_id": 1}' "127.0.0.1:$port" mbhyperneat.v1.Control/GetRun \
     | python3 -c 'import json, sys; print(json.load(sys.stdin).get("generation", 0))'; }

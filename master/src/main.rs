@@ -4,7 +4,20 @@ use std::process::ExitCode;
 
 use clap::Parser;
 
+/// Output into a closed pipe (`master status | head`) ends the process
+/// quietly, as for other command-line tools, instead of a panic: Rust
+/// ignores SIGPIPE by default, which turns the write into an error.
+fn restore_sigpipe() {
+    #[cfg(unix)]
+    // SAFETY: setting a signal's disposition to the default before any
+    // other thread exists has no memory-safety preconditions.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+}
+
 fn main() -> ExitCode {
+    restore_sigpipe();
     let cli = match master::cli::Cli::try_parse() {
         Ok(cli) => cli,
         Err(e) if !e.use_stderr() => {
