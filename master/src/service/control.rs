@@ -142,7 +142,7 @@ impl ControlService {
     fn cancel(&self, row: &RunRow) -> Result<(), Status> {
         self.master
             .store
-            .set_state(row.id, RunState::Cancelled, "cancelled by a user")
+            .set_state(row.id, RunState::Cancelled, "")
             .map_err(store_status)?;
         self.master
             .sched
