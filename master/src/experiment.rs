@@ -275,3 +275,37 @@ mod tests {
         );
     }
 }
+
+#[cfg(test)]
+mod files {
+    use super::*;
+
+    #[test]
+    fn every_experiment_file_plans() {
+        let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../experiments");
+        let mut seen = 0;
+        for entry in std::fs::read_dir(dir).unwrap() {
+            let p = entry.unwrap().path();
+            if p.extension().is_some_and(|e| e == "toml") {
+                let spec = ExperimentSpec::parse(&std::fs::read_to_string(&p).unwrap())
+                    .unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+                assert!(!spec.plan().unwrap().is_empty());
+                seen += 1;
+            }
+        }
+        assert!(seen >= 8, "smoke, ci, paper, four domains, dual_task_paper");
+        let paper =
+            ExperimentSpec::parse(&std::fs::read_to_string(format!("{dir}/paper.toml")).unwrap())
+                .unwrap();
+        let plan = paper.plan().unwrap();
+        assert_eq!(plan.len(), 960);
+        assert!(
+            plan.iter()
+                .all(|p| p.profile == ProfileKind::Original && p.generations == 2000)
+        );
+        assert_eq!(
+            plan.iter().filter(|p| p.config.population == 500).count(),
+            480
+        );
+    }
+}
