@@ -249,6 +249,20 @@ pub async fn control_client(c: &ClientArgs) -> anyhow::Result<ControlClient> {
     )
 }
 
+/// Creates an experiment from TOML text on the master.
+async fn create_experiment(
+    c: &mut ControlClient,
+    toml: String,
+) -> anyhow::Result<v1::CreateExperimentResponse> {
+    let r = c
+        .create_experiment(v1::CreateExperimentRequest {
+            toml,
+            dry_run: false,
+        })
+        .await;
+    Ok(r.map_err(status_error)?.into_inner())
+}
+
 fn status_error(s: tonic::Status) -> anyhow::Error {
     anyhow::anyhow!("{:?}: {}", s.code(), s.message())
 }
@@ -389,15 +403,7 @@ pub async fn main(cli: Cli) -> anyhow::Result<()> {
                     .map(|p| crate::service::control::spec_of(0, p))
                     .collect()
             } else {
-                let mut c = control_client(&client).await?;
-                let r = c
-                    .create_experiment(v1::CreateExperimentRequest {
-                        toml,
-                        dry_run: false,
-                    })
-                    .await
-                    .map_err(status_error)?
-                    .into_inner();
+                let r = create_experiment(&mut control_client(&client).await?, toml).await?;
                 println!(
                     "experiment {} created with {} runs:",
                     r.experiment_id,
@@ -626,14 +632,7 @@ async fn standalone(
     };
     let mut client = control_client(&client_args).await?;
     let started = Instant::now();
-    let created = client
-        .create_experiment(v1::CreateExperimentRequest {
-            toml,
-            dry_run: false,
-        })
-        .await
-        .map_err(status_error)?
-        .into_inner();
+    let created = create_experiment(&mut client, toml).await?;
     let tty = std::io::stderr().is_terminal();
     let bars = MultiProgress::with_draw_target(if tty {
         ProgressDrawTarget::stderr()
