@@ -8,6 +8,8 @@
 //! Each row was reviewed by hand against the original's golden (see the
 //! file's notes in README "Exactness"). Regenerate only on purpose.
 
+mod support;
+
 use common::evaluate::evaluate;
 use common::genome::{Genome, GenomeLimits};
 use common::{Domain, Method, ProfileKind};
@@ -37,18 +39,7 @@ fn corrected_profile_change_detectors() {
             .map(|x| x.steps.to_string())
             .collect::<Vec<_>>()
             .join("+");
-        let brains = e
-            .envs
-            .iter()
-            .map(|x| {
-                let mut s = x.robots[0].brain_steps.clone();
-                while s.len() > 1 && s.last() == Some(&0) {
-                    s.pop();
-                }
-                s.iter().map(u64::to_string).collect::<Vec<_>>().join("/")
-            })
-            .collect::<Vec<_>>()
-            .join(";");
+        let brains = support::brains_of(&e);
         // Poses as bit patterns, per environment and robot.
         let poses: Vec<u64> = e
             .envs

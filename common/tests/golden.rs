@@ -5,9 +5,12 @@
 
 use std::path::{Path, PathBuf};
 
+mod support;
+
 use common::evaluate::{Evaluation, evaluate};
 use common::genome::{Genome, GenomeLimits};
 use common::{Domain, Method, ProfileKind};
+use support::brains_of;
 
 fn golden_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden")
@@ -49,22 +52,6 @@ fn eval(row: &Row) -> Evaluation {
     let text = std::fs::read_to_string(golden_dir().join(&row.file)).unwrap();
     let g = Genome::from_json(&text, &GenomeLimits::default()).unwrap();
     evaluate(&g, row.domain, row.method, ProfileKind::Original, false).unwrap()
-}
-
-/// Robot 0's brain use per environment as golden.tsv prints it: `a/b/c`,
-/// trailing zero brains dropped, environments joined by `;`.
-fn brains_of(e: &Evaluation) -> String {
-    e.envs
-        .iter()
-        .map(|env| {
-            let mut s = env.robots[0].brain_steps.clone();
-            while s.len() > 1 && s.last() == Some(&0) {
-                s.pop();
-            }
-            s.iter().map(u64::to_string).collect::<Vec<_>>().join("/")
-        })
-        .collect::<Vec<_>>()
-        .join(";")
 }
 
 /// The printed end states: per environment `(x,y,h=..,coll=n)` per robot.
