@@ -13,12 +13,26 @@ if ! command -v grpcurl >/dev/null 2>&1; then
     hash -r
 fi
 grpcurl -version
+# Headless Chromium for the replay page's test (tests/tests/report.rs).
+if ! command -v chromium >/dev/null 2>&1; then
+    if [ "$(id -u)" -eq 0 ] && command -v apt-get >/dev/null 2>&1; then
+        apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null
+    else
+        echo "headless Chromium is needed: install Debian's chromium package" >&2
+        exit 1
+    fi
+fi
+chromium --version
 
 step "cargo fmt --check"
 cargo fmt --all -- --check
 
 step "cargo clippy --all-targets -- -D warnings"
 cargo clippy --workspace --all-targets -- -D warnings
+
+step "release binaries (the end-to-end tests run them: MBH_BIN_DIR)"
+cargo build --release --quiet -p master -p worker
+export MBH_BIN_DIR="$PWD/target/release"
 
 step "tests"
 if cargo nextest --version >/dev/null 2>&1; then

@@ -34,18 +34,26 @@ pub struct Evaluation {
 }
 
 impl Evaluation {
-    /// Brains that acted in at least `min_share` of robot 0's... of all robots'
-    /// steps (0.0: in at least one step), counted per brain index.
+    /// Brains that acted in at least `min_share` of all robots' steps
+    /// (0.0: in at least one step); see [`brains_used`].
     pub fn brains_used(&self, min_share: f64) -> usize {
-        let brains = self.brain_steps.iter().map(Vec::len).max().unwrap_or(0);
-        let total: u64 = self.brain_steps.iter().flatten().sum();
-        (0..brains)
-            .filter(|&b| {
-                let steps: u64 = self.brain_steps.iter().filter_map(|r| r.get(b)).sum();
-                steps > 0 && steps as f64 >= min_share * total as f64
-            })
-            .count()
+        brains_used(&self.brain_steps, min_share)
     }
+}
+
+/// Brains (by index) whose steps, summed over every robot, are at least
+/// `min_share` of all robot-steps and more than zero: `0.0` counts the
+/// brains that acted in at least one step, `0.05` those that acted in at
+/// least 5% of them (the paper's brains-used analysis).
+pub fn brains_used(brain_steps: &[Vec<u64>], min_share: f64) -> usize {
+    let brains = brain_steps.iter().map(Vec::len).max().unwrap_or(0);
+    let total: u64 = brain_steps.iter().flatten().sum();
+    (0..brains)
+        .filter(|&b| {
+            let steps: u64 = brain_steps.iter().filter_map(|r| r.get(b)).sum();
+            steps > 0 && steps as f64 >= min_share * total as f64
+        })
+        .count()
 }
 
 /// Why a genome cannot be evaluated.

@@ -25,6 +25,7 @@ pub mod names;
 pub mod profile;
 pub mod rng;
 pub mod sample;
+pub mod scene;
 pub mod scripted;
 pub mod substrate;
 pub mod wire;

@@ -1,6 +1,6 @@
-//! The `master` command line: `serve`, the standalone `run`, and the client
+//! The `master` command line: `serve`, the standalone `run`, the client
 //! subcommands (`submit`, `status`, `watch`, `cancel`, `resume`, `workers`,
-//! `health`), plus `backup`.
+//! `health`), the analysis (`report`, `export`, `stats`) and `backup`.
 
 use std::io::IsTerminal;
 use std::net::SocketAddr;
@@ -10,13 +10,15 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, bail};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use common::wire::v1;
-use common::{Domain, Method};
+use common::{Domain, Method, ProfileKind};
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use tokio::net::TcpListener;
 use tonic::service::Interceptor;
 use tonic::transport::{Certificate, Channel, ClientTlsConfig, Endpoint};
 
 use crate::experiment::ExperimentSpec;
+use crate::report::ExportFormat;
+use crate::report::data::ExperimentData;
 use crate::scheduler::SchedulerConfig;
 use crate::service::{Master, ServeOptions, serve};
 use crate::store::Store;
@@ -58,6 +60,86 @@ pub struct ClientArgs {
     /// CA certificate (PEM) of a TLS master.
     #[arg(long)]
     pub tls_ca: Option<PathBuf>,
+}
+
+/// Where reading commands find stored experiments: a database file, or a master.
+#[derive(Debug, Clone, Args)]
+pub struct SourceArgs {
+    /// Read this database file directly (it may be in use by a master).
+    #[arg(long)]
+    pub db: Option<PathBuf>,
+    #[command(flatten)]
+    pub client: ClientArgs,
+}
+
+/// Loads an experiment from `--db` if given, otherwise from the master at `--addr`.
+pub async fn load_experiment(src: &SourceArgs, id: u64) -> anyhow::Result<ExperimentData> {
+    match &src.db {
+        Some(db) => {
+            let db = db.clone();
+            tokio::task::spawn_blocking(move || -> anyhow::Result<ExperimentData> {
+                let store = Store::open_existing(&db)?;
+                Ok(ExperimentData::from_store(&store, id)?)
+            })
+            .await?
+        }
+        None => {
+            let mut c = control_client(&src.client).await?;
+            Ok(ExperimentData::from_master(&mut c, id).await?)
+        }
+    }
+}
+
+/// A stored champion's genome JSON, domain, method, profile and generation
+/// (0 = the latest), from `--db` or the master.
+async fn stored_champion(
+    src: &SourceArgs,
+    run: u64,
+    generation: u32,
+) -> anyhow::Result<(String, Domain, Method, ProfileKind, u32)> {
+    let missing = move || {
+        if generation == 0 {
+            anyhow::anyhow!("run {run} has no completed generation yet")
+        } else {
+            anyhow::anyhow!("run {run} has no generation {generation}")
+        }
+    };
+    match &src.db {
+        Some(db) => {
+            let db = db.clone();
+            tokio::task::spawn_blocking(move || {
+                let store = Store::open_existing(&db)?;
+                let row = store.run(run)?;
+                let (g, json, _) = store.champion(run, generation)?.ok_or_else(missing)?;
+                Ok((json, row.plan.domain, row.plan.method, row.plan.profile, g))
+            })
+            .await?
+        }
+        None => {
+            let mut c = control_client(&src.client).await?;
+            let st = c
+                .get_run(v1::GetRunRequest { run_id: run })
+                .await
+                .map_err(status_error)?
+                .into_inner();
+            let spec = st.spec.context("the master sent a run without its spec")?;
+            let champion = c
+                .get_champion(v1::GetChampionRequest {
+                    run_id: run,
+                    generation,
+                })
+                .await
+                .map_err(status_error)?
+                .into_inner();
+            Ok((
+                champion.genome_json,
+                common::wire::domain_from_wire(spec.domain, "domain")?,
+                common::wire::method_from_wire(spec.method, "method")?,
+                common::wire::profile_from_wire(spec.profile, "profile")?,
+                champion.generation,
+            ))
+        }
+    }
 }
 
 /// The subcommands.
@@ -160,6 +242,60 @@ pub enum Command {
     Stats {
         /// The CSV file.
         file: PathBuf,
+    },
+    /// Write an experiment's report: report.html (figures, tables), one
+    /// SVG per domain, CSV and JSON of every number shown.
+    Report {
+        /// The experiment id.
+        #[arg(long)]
+        experiment: u64,
+        #[command(flatten)]
+        source: SourceArgs,
+        /// Output directory (created if missing).
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Export an experiment's full history: every generation of every run.
+    Export {
+        /// The experiment id.
+        #[arg(long)]
+        experiment: u64,
+        #[command(flatten)]
+        source: SourceArgs,
+        /// csv or jsonl.
+        #[arg(long, value_enum, default_value_t = ExportFormat::Csv)]
+        format: ExportFormat,
+        /// Output file (default: standard output).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Write a self-contained HTML page animating a champion's episode:
+    /// `--run ID [--generation G]`, or any genome with `--genome FILE
+    /// --domain D --method M`.
+    Replay {
+        /// The run whose champion to show.
+        #[arg(long, conflicts_with_all = ["genome", "domain", "method", "profile"], required_unless_present = "genome")]
+        run: Option<u64>,
+        /// The generation (default: the latest).
+        #[arg(long, requires = "run")]
+        generation: Option<u32>,
+        /// A genome JSON file instead of a stored champion.
+        #[arg(long, requires_all = ["domain", "method"])]
+        genome: Option<PathBuf>,
+        /// The genome's domain.
+        #[arg(long)]
+        domain: Option<Domain>,
+        /// The genome's method.
+        #[arg(long)]
+        method: Option<Method>,
+        /// The genome's profile (default corrected).
+        #[arg(long)]
+        profile: Option<ProfileKind>,
+        #[command(flatten)]
+        source: SourceArgs,
+        /// The HTML file to write.
+        #[arg(long)]
+        out: PathBuf,
     },
     /// Copy a database with SQLite's online backup (safe while serving).
     Backup {
@@ -275,7 +411,7 @@ fn names(spec: &v1::RunSpec) -> (String, String) {
     (d, m)
 }
 
-fn state_name(s: i32) -> &'static str {
+pub(crate) fn state_name(s: i32) -> &'static str {
     match v1::RunState::try_from(s) {
         Ok(v1::RunState::Pending) => "pending",
         Ok(v1::RunState::Running) => "running",
@@ -513,6 +649,116 @@ pub async fn main(cli: Cli) -> anyhow::Result<()> {
                 bail!("master is not serving (status {})", r.status);
             }
             println!("serving");
+        }
+        Command::Report {
+            experiment,
+            source,
+            out,
+        } => {
+            let data = load_experiment(&source, experiment).await?;
+            let files =
+                tokio::task::spawn_blocking(move || crate::report::write_report(&data, &out))
+                    .await??;
+            for a in &files.domains {
+                let kw = a.kruskal_wallis.map_or("-".into(), |k| {
+                    format!("Kruskal-Wallis H = {:.3}, p = {:.3e}", k.h, k.p)
+                });
+                let order: Vec<&str> = a.order.iter().map(|m| m.as_str()).collect();
+                println!(
+                    "{}: {} worst to best: {}; {kw}",
+                    a.domain,
+                    a.measure.label(),
+                    order.join(" < ")
+                );
+            }
+            println!(
+                "report written to {} ({} files)",
+                files.html.display(),
+                files.all.len()
+            );
+        }
+        Command::Export {
+            experiment,
+            source,
+            format,
+            out,
+        } => {
+            let data = load_experiment(&source, experiment).await?;
+            let lines = match &out {
+                Some(path) => {
+                    let f = std::fs::File::create(path)
+                        .with_context(|| format!("cannot create {}", path.display()))?;
+                    let mut w = std::io::BufWriter::new(f);
+                    crate::report::export(&data, format, &mut w)
+                        .with_context(|| format!("cannot write {}", path.display()))?
+                }
+                None => {
+                    let stdout = std::io::stdout();
+                    let mut w = std::io::BufWriter::new(stdout.lock());
+                    crate::report::export(&data, format, &mut w).context("cannot write output")?
+                }
+            };
+            if let Some(path) = &out {
+                eprintln!("{lines} generations written to {}", path.display());
+            }
+        }
+        Command::Replay {
+            run,
+            generation,
+            genome,
+            domain,
+            method,
+            profile,
+            source,
+            out,
+        } => {
+            let (json, domain, method, profile, title) = match (run, genome) {
+                (Some(run), _) => {
+                    let (json, d, m, p, g) =
+                        stored_champion(&source, run, generation.unwrap_or(0)).await?;
+                    (
+                        json,
+                        d,
+                        m,
+                        p,
+                        format!("run {run}, generation {g}: champion"),
+                    )
+                }
+                (None, Some(file)) => {
+                    let json = std::fs::read_to_string(&file)
+                        .with_context(|| format!("cannot read {}", file.display()))?;
+                    let (d, m) = domain
+                        .zip(method)
+                        .context("--genome needs --domain and --method")?;
+                    (
+                        json,
+                        d,
+                        m,
+                        profile.unwrap_or_default(),
+                        format!("genome {}", file.display()),
+                    )
+                }
+                (None, None) => bail!("give --run ID or --genome FILE"),
+            };
+            let g =
+                common::genome::Genome::from_json(&json, &common::genome::GenomeLimits::default())
+                    .map_err(|e| anyhow::anyhow!("genome: {e}"))?;
+            let label = crate::report::replay::ReplayLabel {
+                title: format!("{title} ({domain}, {method})"),
+            };
+            let (page, eval) = tokio::task::spawn_blocking(move || {
+                crate::report::replay::replay_page(&g, domain, method, profile, &label)
+            })
+            .await?
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+            std::fs::write(&out, page)
+                .with_context(|| format!("cannot write {}", out.display()))?;
+            println!(
+                "replay of fitness {} ({} robot-steps) written to {}",
+                eval.fitness,
+                eval.robot_steps,
+                out.display()
+            );
         }
         Command::Stats { file } => {
             let text = std::fs::read_to_string(&file)
@@ -764,5 +1010,16 @@ async fn standalone(
         serde_json::to_string_pretty(&summary)?,
     )?;
     println!("summary written to {}", dir.join("summary.json").display());
+    let (db, id, report_dir) = (db.to_path_buf(), created.experiment_id, dir.clone());
+    let files = tokio::task::spawn_blocking(move || -> anyhow::Result<_> {
+        let store = Store::open_existing(&db)?;
+        let data = ExperimentData::from_store(&store, id)?;
+        Ok(crate::report::write_report(&data, &report_dir)?)
+    })
+    .await??;
+    println!(
+        "report written to {} (figures, tests, CSV and JSON)",
+        files.html.display()
+    );
     Ok(())
 }

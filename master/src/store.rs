@@ -39,6 +39,9 @@ pub enum StoreError {
         found: i64,
         expected: i64,
     },
+    /// The file to read does not exist.
+    #[error("database {path} does not exist")]
+    Missing { path: String },
     /// A row that does not exist.
     #[error("{what} {id} does not exist")]
     NotFound { what: &'static str, id: u64 },
@@ -205,6 +208,17 @@ fn now_ms() -> i64 {
 }
 
 impl Store {
+    /// Opens a database file that must already exist (for reading tools such
+    /// as `master report`: a mistyped path is an error, not a new empty file).
+    pub fn open_existing(path: &Path) -> Result<Store, StoreError> {
+        if !path.is_file() {
+            return Err(StoreError::Missing {
+                path: path.display().to_string(),
+            });
+        }
+        Store::open(path)
+    }
+
     /// Opens (creating if absent) the database file, checks it and migrates it.
     pub fn open(path: &Path) -> Result<Store, StoreError> {
         let shown = path.display().to_string();

@@ -8,10 +8,21 @@ use std::process::{Child, Command, Output, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::{Duration, Instant};
 
-/// A built binary of the workspace (`master` or `worker`), next to the test executable.
+/// A built binary of the workspace (`master` or `worker`): from
+/// `MBH_BIN_DIR` when set (scripts/test.sh points it at the release build,
+/// so the experiments the tests run take seconds, not minutes), otherwise
+/// next to the test executable.
 pub fn bin(name: &str) -> PathBuf {
-    let exe = std::env::current_exe().expect("test executable");
-    let dir = exe.parent().and_then(Path::parent).expect("target dir");
+    let dir = match std::env::var_os("MBH_BIN_DIR") {
+        Some(d) => PathBuf::from(d),
+        None => {
+            let exe = std::env::current_exe().expect("test executable");
+            exe.parent()
+                .and_then(Path::parent)
+                .expect("target dir")
+                .to_path_buf()
+        }
+    };
     let p = dir.join(name);
     assert!(
         p.exists(),

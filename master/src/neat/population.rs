@@ -32,14 +32,7 @@ pub struct EvalResult {
 impl EvalResult {
     /// Brains that acted in at least one step, over all robots.
     pub fn brains_used(&self) -> usize {
-        let n = self.brain_steps.iter().map(Vec::len).max().unwrap_or(0);
-        (0..n)
-            .filter(|&b| {
-                self.brain_steps
-                    .iter()
-                    .any(|r| r.get(b).is_some_and(|&s| s > 0))
-            })
-            .count()
+        common::evaluate::brains_used(&self.brain_steps, 0.0)
     }
 }
 

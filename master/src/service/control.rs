@@ -64,6 +64,7 @@ fn experiment_to_wire(e: crate::store::ExperimentRow) -> v1::Experiment {
         runs_done: e.runs_done,
         created_unix_ms: e.created_ms,
         cancelled: e.cancelled,
+        toml: e.toml,
     }
 }
 

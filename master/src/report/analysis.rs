@@ -1,0 +1,388 @@
+//! The numbers of the paper's analysis for one experiment: fitness curves
+//! with 95% confidence bands (Figure 4), the per-domain Kruskal-Wallis and
+//! Bonferroni-corrected pairwise Mann-Whitney tests (Table I), and the
+//! brains-used analysis (`spec/evolution.md` section 6).
+
+use common::{Domain, Method};
+use serde::Serialize;
+use statrs::distribution::{ContinuousCDF, StudentsT};
+
+use super::data::{ExperimentData, RunData};
+use super::stats::{self, KruskalWallis};
+
+/// The dual task's maximum fitness; the paper compares the generations
+/// needed to reach it (`spec/evolution.md` section 6).
+pub const DUAL_TASK_SOLVED: f64 = 1.0;
+/// Confidence level of the figures' bands (`spec/evolution.md` section 6).
+pub const CONFIDENCE: f64 = 0.95;
+/// Significance marks of Table I: bold below this...
+pub const STRONG: f64 = 0.01;
+/// ...and italic below this (`paper`, Table I caption).
+pub const WEAK: f64 = 0.05;
+/// A brain counts as "used" in the stricter analysis when it acted in at
+/// least this share of the champion's robot-steps (issue 5).
+pub const USE_SHARE: f64 = 0.05;
+
+/// One method's curve in one domain.
+#[derive(Debug, Clone, Serialize)]
+pub struct Curve {
+    /// Method.
+    pub method: Method,
+    /// Per generation from 1: runs contributing, mean, band low, band high.
+    pub points: Vec<CurvePoint>,
+}
+
+/// One generation of a curve.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct CurvePoint {
+    /// Generation.
+    pub generation: u32,
+    /// Runs with a value at this generation.
+    pub n: usize,
+    /// Mean champion fitness.
+    pub mean: f64,
+    /// Lower end of the 95% Student-t band (the mean when n < 2).
+    pub low: f64,
+    /// Upper end.
+    pub high: f64,
+}
+
+/// What is compared at the end of a run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Measure {
+    /// The final generation's champion fitness (higher is better).
+    FinalChampionFitness,
+    /// Generations until a champion reached fitness 1; a run that never
+    /// does counts as its generation limit (lower is better).
+    GenerationsToSolve,
+}
+
+impl Measure {
+    /// The measure the paper uses for a domain.
+    pub fn of(domain: Domain) -> Measure {
+        match domain {
+            Domain::DualTask => Measure::GenerationsToSolve,
+            _ => Measure::FinalChampionFitness,
+        }
+    }
+
+    /// Short label.
+    pub fn label(self) -> &'static str {
+        match self {
+            Measure::FinalChampionFitness => "final champion fitness",
+            Measure::GenerationsToSolve => "generations to reach fitness 1",
+        }
+    }
+
+    /// Whether a larger value is better.
+    pub fn higher_is_better(self) -> bool {
+        self == Measure::FinalChampionFitness
+    }
+
+    /// The measure of one run with at least one generation.
+    pub fn value(self, run: &RunData) -> Option<f64> {
+        let last = run.history.last()?;
+        Some(match self {
+            Measure::FinalChampionFitness => last.champion_fitness,
+            Measure::GenerationsToSolve => run
+                .history
+                .iter()
+                .find(|g| g.champion_fitness >= DUAL_TASK_SOLVED)
+                .map_or(f64::from(run.generations), |g| f64::from(g.generation)),
+        })
+    }
+}
+
+/// One run's final values.
+#[derive(Debug, Clone, Serialize)]
+pub struct RunFinal {
+    /// Run id.
+    pub run: u64,
+    /// Method.
+    pub method: Method,
+    /// Replicate.
+    pub replicate: u32,
+    /// State when the report was made.
+    pub state: String,
+    /// Generations stored.
+    pub generations: u32,
+    /// The measure compared.
+    pub value: f64,
+    /// Generation of the final champion.
+    pub champion_generation: u32,
+    /// Modules the final champion owns.
+    pub modules: u32,
+    /// Brains it used in at least one step.
+    pub brains_used: usize,
+    /// Brains it used in at least 5% of its robot-steps.
+    pub brains_used_5pct: usize,
+}
+
+/// One method's summary in one domain.
+#[derive(Debug, Clone, Serialize)]
+pub struct MethodSummary {
+    /// Method.
+    pub method: Method,
+    /// Runs with at least one generation.
+    pub runs: usize,
+    /// Runs finished.
+    pub done: usize,
+    /// Mean of the measure.
+    pub mean: f64,
+    /// Median of the measure.
+    pub median: f64,
+    /// Runs whose champion reached fitness 1 (dual task) or the stop fitness.
+    pub solved: usize,
+    /// Mean modules of the final champions.
+    pub mean_modules: f64,
+    /// Mean brains used (at least one step).
+    pub mean_brains_used: f64,
+    /// Mean brains used (at least 5% of steps).
+    pub mean_brains_used_5pct: f64,
+    /// Most brains any champion used in at least 5% of steps.
+    pub max_brains_used_5pct: usize,
+}
+
+/// One pairwise comparison.
+#[derive(Debug, Clone, Serialize)]
+pub struct Pair {
+    /// The worse method of the pair (row of the table).
+    pub row: Method,
+    /// The better one (column).
+    pub column: Method,
+    /// Mann-Whitney U of the row's sample.
+    pub u: f64,
+    /// Two-tailed p.
+    pub p: f64,
+    /// Bonferroni-corrected p, capped at 1.
+    pub p_bonferroni: f64,
+    /// Whether p is exact.
+    pub exact: bool,
+}
+
+/// Everything shown about one domain.
+#[derive(Debug, Clone, Serialize)]
+pub struct DomainAnalysis {
+    /// Domain.
+    pub domain: Domain,
+    /// What is compared.
+    pub measure: Measure,
+    /// Curves, in method order.
+    pub curves: Vec<Curve>,
+    /// Methods ordered worst to best by mean measure.
+    pub order: Vec<Method>,
+    /// Per method, in `order`.
+    pub methods: Vec<MethodSummary>,
+    /// Per run.
+    pub runs: Vec<RunFinal>,
+    /// Kruskal-Wallis over the methods (None with fewer than two methods).
+    pub kruskal_wallis: Option<KruskalWallis>,
+    /// Pairwise tests, `order` rows below the diagonal.
+    pub pairs: Vec<Pair>,
+    /// Number of comparisons Bonferroni corrects for.
+    pub comparisons: usize,
+}
+
+/// Analyses every domain of an experiment.
+pub fn analyse(data: &ExperimentData) -> Vec<DomainAnalysis> {
+    data.domains()
+        .into_iter()
+        .map(|d| analyse_domain(data, d))
+        .collect()
+}
+
+fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len() as f64
+}
+
+fn median(v: &[f64]) -> f64 {
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    let n = s.len();
+    if n % 2 == 1 {
+        s[n / 2]
+    } else {
+        (s[n / 2 - 1] + s[n / 2]) / 2.0
+    }
+}
+
+/// Mean and Student-t band of a sample at [`CONFIDENCE`].
+pub fn mean_band(v: &[f64]) -> (f64, f64, f64) {
+    let m = mean(v);
+    if v.len() < 2 {
+        return (m, m, m);
+    }
+    let n = v.len() as f64;
+    let var = v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (n - 1.0);
+    let t = StudentsT::new(0.0, 1.0, n - 1.0)
+        .expect("n - 1 > 0 degrees of freedom")
+        .inverse_cdf(0.5 + CONFIDENCE / 2.0);
+    let h = t * (var / n).sqrt();
+    (m, m - h, m + h)
+}
+
+/// A run's champion fitness at a generation: stored, or, for a finished
+/// run (stopped early by the stop fitness), its final value.
+fn value_at(run: &RunData, g: u32) -> Option<f64> {
+    let i = g.checked_sub(1)? as usize;
+    match run.history.get(i) {
+        Some(p) => Some(p.champion_fitness),
+        None if run.state == "done" => run.history.last().map(|p| p.champion_fitness),
+        None => None,
+    }
+}
+
+fn analyse_domain(data: &ExperimentData, domain: Domain) -> DomainAnalysis {
+    let measure = Measure::of(domain);
+    let runs: Vec<&RunData> = data
+        .runs
+        .iter()
+        .filter(|r| r.domain == domain && !r.history.is_empty())
+        .collect();
+    let methods: Vec<Method> = Method::ALL
+        .iter()
+        .copied()
+        .filter(|m| runs.iter().any(|r| r.method == *m))
+        .collect();
+    let last = runs
+        .iter()
+        .map(|r| r.history.len() as u32)
+        .max()
+        .unwrap_or(0);
+    let curves = methods
+        .iter()
+        .map(|&m| {
+            let mine: Vec<&&RunData> = runs.iter().filter(|r| r.method == m).collect();
+            let points = (1..=last)
+                .filter_map(|g| {
+                    let v: Vec<f64> = mine.iter().filter_map(|r| value_at(r, g)).collect();
+                    (!v.is_empty()).then(|| {
+                        let (mean, low, high) = mean_band(&v);
+                        CurvePoint {
+                            generation: g,
+                            n: v.len(),
+                            mean,
+                            low,
+                            high,
+                        }
+                    })
+                })
+                .collect();
+            Curve { method: m, points }
+        })
+        .collect();
+    let finals: Vec<RunFinal> = runs
+        .iter()
+        .filter_map(|r| {
+            let value = measure.value(r)?;
+            let last = r.history.last()?;
+            let steps = r.champion.as_ref().map(|c| c.brain_steps.as_slice());
+            Some(RunFinal {
+                run: r.id,
+                method: r.method,
+                replicate: r.replicate,
+                state: r.state.clone(),
+                generations: last.generation,
+                value,
+                champion_generation: r.champion.as_ref().map_or(0, |c| c.generation),
+                modules: last.champion_modules,
+                brains_used: steps.map_or(0, |s| common::evaluate::brains_used(s, 0.0)),
+                brains_used_5pct: steps.map_or(0, |s| common::evaluate::brains_used(s, USE_SHARE)),
+            })
+        })
+        .collect();
+    let sample = |m: Method| -> Vec<f64> {
+        finals
+            .iter()
+            .filter(|f| f.method == m)
+            .map(|f| f.value)
+            .collect()
+    };
+    let mut order = methods.clone();
+    // Worst first; equal means keep the canonical method order.
+    order.sort_by(|&a, &b| {
+        let (ma, mb) = (mean(&sample(a)), mean(&sample(b)));
+        if measure.higher_is_better() {
+            ma.total_cmp(&mb)
+        } else {
+            mb.total_cmp(&ma)
+        }
+    });
+    let summaries = order
+        .iter()
+        .map(|&m| {
+            let mine: Vec<&RunFinal> = finals.iter().filter(|f| f.method == m).collect();
+            let v = sample(m);
+            let n = mine.len().max(1) as f64;
+            let solved = runs
+                .iter()
+                .filter(|r| r.method == m)
+                .filter(|r| {
+                    let goal = data.stop_at_fitness.unwrap_or(DUAL_TASK_SOLVED);
+                    r.history.iter().any(|g| g.champion_fitness >= goal)
+                })
+                .count();
+            MethodSummary {
+                method: m,
+                runs: mine.len(),
+                done: mine.iter().filter(|f| f.state == "done").count(),
+                mean: mean(&v),
+                median: median(&v),
+                solved,
+                mean_modules: mine.iter().map(|f| f64::from(f.modules)).sum::<f64>() / n,
+                mean_brains_used: mine.iter().map(|f| f.brains_used as f64).sum::<f64>() / n,
+                mean_brains_used_5pct: mine.iter().map(|f| f.brains_used_5pct as f64).sum::<f64>()
+                    / n,
+                max_brains_used_5pct: mine.iter().map(|f| f.brains_used_5pct).max().unwrap_or(0),
+            }
+        })
+        .collect();
+    let samples: Vec<Vec<f64>> = order.iter().map(|&m| sample(m)).collect();
+    let comparisons = order.len() * order.len().saturating_sub(1) / 2;
+    let kruskal_wallis = (order.len() >= 2).then(|| {
+        let slices: Vec<&[f64]> = samples.iter().map(Vec::as_slice).collect();
+        stats::kruskal_wallis(&slices)
+    });
+    let mut pairs = Vec::with_capacity(comparisons);
+    for i in 1..order.len() {
+        for j in 0..i {
+            let t = stats::mann_whitney(&samples[i], &samples[j]);
+            pairs.push(Pair {
+                row: order[i],
+                column: order[j],
+                u: t.u,
+                p: t.p,
+                p_bonferroni: stats::bonferroni(t.p, comparisons),
+                exact: t.exact,
+            });
+        }
+    }
+    DomainAnalysis {
+        domain,
+        measure,
+        curves,
+        order,
+        methods: summaries,
+        runs: finals,
+        kruskal_wallis,
+        pairs,
+        comparisons,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_band_is_the_student_t_interval() {
+        // Sample 1..=5: mean 3, sd sqrt(2.5); t(0.975, 4) = 2.7764451051977987
+        // (R: qt(0.975, 4)).
+        let (m, lo, hi) = mean_band(&[1.0, 2.0, 3.0, 4.0, 5.0]);
+        let h = 2.7764451051977987 * (2.5f64 / 5.0).sqrt();
+        assert_eq!(m, 3.0);
+        assert!((lo - (3.0 - h)).abs() < 1e-9 && (hi - (3.0 + h)).abs() < 1e-9);
+        assert_eq!(mean_band(&[7.0]), (7.0, 7.0, 7.0));
+    }
+}

@@ -1,0 +1,415 @@
+//! The analysis commands on a real experiment: `master run` of the smoke
+//! experiment ends in a report; `master report`, `export` and `replay` read
+//! it from the database file and from a serving master alike; the replay
+//! page runs in headless Chromium without a console message and shows the
+//! maze; a golden genome's replay shows the original code's fitness.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::process::Command;
+
+use e2e::*;
+
+fn ok(o: &std::process::Output) -> String {
+    assert!(
+        o.status.success(),
+        "exit {:?}\nstdout: {}\nstderr: {}",
+        o.status,
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+fn failed(o: &std::process::Output) -> String {
+    assert!(!o.status.success(), "expected a failure");
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn read(p: &Path) -> String {
+    std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+/// Parses CSV text without quoting (the report's files never need it).
+fn csv(text: &str) -> Vec<BTreeMap<String, String>> {
+    let mut lines = text.lines();
+    let head: Vec<&str> = lines.next().expect("a header").split(',').collect();
+    lines
+        .map(|l| {
+            let cells: Vec<&str> = l.split(',').collect();
+            assert_eq!(cells.len(), head.len(), "{l}");
+            head.iter()
+                .map(|h| h.to_string())
+                .zip(cells.iter().map(|c| c.to_string()))
+                .collect()
+        })
+        .collect()
+}
+
+fn f(row: &BTreeMap<String, String>, k: &str) -> f64 {
+    row[k]
+        .parse()
+        .unwrap_or_else(|_| panic!("{k}: {:?}", row[k]))
+}
+
+fn chromium() -> std::path::PathBuf {
+    for name in ["chromium", "chromium-browser", "google-chrome"] {
+        if let Ok(o) = Command::new("sh")
+            .args(["-c", &format!("command -v {name}")])
+            .output()
+            && o.status.success()
+        {
+            return String::from_utf8_lossy(&o.stdout).trim().into();
+        }
+    }
+    panic!("headless Chromium is needed (apt-get install chromium; scripts/test.sh installs it)");
+}
+
+/// Loads the page with `#selftest` in headless Chromium: returns the DOM
+/// and every console message.
+fn browse(page: &Path, screenshot: Option<&Path>) -> (String, Vec<String>) {
+    let url = format!("file://{}#selftest", page.display());
+    let mut cmd = Command::new(chromium());
+    cmd.args([
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--enable-logging=stderr",
+        "--v=0",
+        "--window-size=800,900",
+        "--virtual-time-budget=2000",
+    ]);
+    match screenshot {
+        Some(p) => cmd.arg(format!("--screenshot={}", p.display())),
+        None => cmd.arg("--dump-dom"),
+    };
+    let o = cmd.arg(&url).output().expect("chromium runs");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let console = String::from_utf8_lossy(&o.stderr)
+        .lines()
+        .filter(|l| l.contains(":CONSOLE"))
+        .map(str::to_string)
+        .collect();
+    (String::from_utf8_lossy(&o.stdout).into_owned(), console)
+}
+
+/// Pixels of the replay's wall colour (#2b3f55) in a PNG screenshot.
+fn wall_pixels(png_file: &Path) -> usize {
+    let decoder = png::Decoder::new(std::io::BufReader::new(
+        std::fs::File::open(png_file).expect("screenshot"),
+    ));
+    let mut reader = decoder.read_info().expect("a PNG");
+    let mut buf = vec![0; reader.output_buffer_size().expect("size")];
+    let info = reader.next_frame(&mut buf).expect("a frame");
+    let channels = info.color_type.samples();
+    buf[..info.buffer_size()]
+        .chunks(channels)
+        .filter(|p| {
+            channels >= 3
+                && (i32::from(p[0]) - 0x2b).abs() <= 6
+                && (i32::from(p[1]) - 0x3f).abs() <= 6
+                && (i32::from(p[2]) - 0x55).abs() <= 6
+        })
+        .count()
+}
+
+#[test]
+fn the_smoke_experiment_ends_in_a_report_that_every_source_agrees_on() {
+    let dir = TempDir::new("report");
+    let db = dir.join("smoke.sqlite");
+    let out = dir.join("out");
+    let smoke = repo().join("experiments/smoke.toml");
+    let o = run(
+        "master",
+        &[
+            "run",
+            smoke.to_str().unwrap(),
+            "--db",
+            db.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+    );
+    let stdout = ok(&o);
+    assert!(stdout.contains("report written to"), "{stdout}");
+    let rep = out.join("experiment-1");
+
+    // The page: self-contained, with the figure, both tables and the profile.
+    let html = read(&rep.join("report.html"));
+    for needle in [
+        "<svg",
+        "Kruskal-Wallis on generations to reach fitness 1",
+        "Bonferroni-corrected p-values (6 comparisons)",
+        "Profile <b>corrected</b>",
+        "brains used &ge;5%",
+    ] {
+        assert!(html.contains(needle), "report.html lacks {needle:?}");
+    }
+    assert!(!html.contains("src=\"http"), "the page loads nothing");
+    let svg = read(&rep.join("fitness_dual_task.svg"));
+    assert!(
+        svg.contains("<polyline") || svg.contains("<path"),
+        "no curve"
+    );
+    let flat = svg.split_whitespace().collect::<Vec<_>>().join(" ");
+    for m in ["1M", "MT", "2M", "MMD"] {
+        assert!(
+            flat.contains(&format!("> {m} </text>")),
+            "{m} missing from the legend"
+        );
+    }
+
+    // The exported history, and the curves recomputed from it here.
+    let export = dir.join("history.csv");
+    ok(&run(
+        "master",
+        &[
+            "export",
+            "--experiment",
+            "1",
+            "--db",
+            db.to_str().unwrap(),
+            "--out",
+            export.to_str().unwrap(),
+        ],
+    ));
+    let history = csv(&read(&export));
+    let runs: BTreeMap<String, Vec<&BTreeMap<String, String>>> =
+        history.iter().fold(BTreeMap::new(), |mut m, r| {
+            m.entry(r["run"].clone()).or_insert_with(Vec::new).push(r);
+            m
+        });
+    assert_eq!(runs.len(), 8, "4 methods x 2 runs");
+    let last = runs.values().map(Vec::len).max().unwrap();
+    let curves = csv(&read(&rep.join("curves.csv")));
+    assert!(!curves.is_empty());
+    for c in &curves {
+        let g: usize = c["generation"].parse().unwrap();
+        // Every smoke run is done: a run that stopped early keeps its final value.
+        let values: Vec<f64> = runs
+            .values()
+            .filter(|r| r[0]["method"] == c["method"])
+            .map(|r| f(r[(g - 1).min(r.len() - 1)], "champion_fitness"))
+            .collect();
+        let mean = values.iter().sum::<f64>() / values.len() as f64;
+        assert_eq!(values.len(), 2);
+        assert!((f(c, "mean") - mean).abs() < 1e-12, "{c:?} vs {mean}");
+        assert!(f(c, "ci_low") <= f(c, "mean") && f(c, "mean") <= f(c, "ci_high"));
+    }
+    assert_eq!(
+        curves.len(),
+        4 * last,
+        "every method to the last generation"
+    );
+    let finals = csv(&read(&rep.join("runs.csv")));
+    for r in &finals {
+        let h = &runs[&r["run"]];
+        let solved = h
+            .iter()
+            .find(|g| f(g, "champion_fitness") >= 1.0)
+            .map_or(200.0, |g| f(g, "generation"));
+        assert_eq!(
+            f(r, "value"),
+            solved,
+            "generations to solve of run {}",
+            r["run"]
+        );
+        assert!(f(r, "brains_used_5pct") <= f(r, "brains_used"));
+        assert!(f(r, "brains_used") <= f(r, "modules"));
+    }
+    let tests = csv(&read(&rep.join("tests.csv")));
+    assert_eq!(tests.len(), 1 + 6, "Kruskal-Wallis and the 6 pairs");
+    for t in &tests[1..] {
+        let p = f(t, "p");
+        assert!((f(t, "p_bonferroni") - (p * 6.0).min(1.0)).abs() < 1e-15);
+    }
+
+    // JSON lines export: one line per stored generation.
+    let jsonl = ok(&run(
+        "master",
+        &[
+            "export",
+            "--experiment",
+            "1",
+            "--db",
+            db.to_str().unwrap(),
+            "--format",
+            "jsonl",
+        ],
+    ));
+    assert_eq!(jsonl.lines().count(), history.len());
+    let first: serde_json::Value = serde_json::from_str(jsonl.lines().next().unwrap()).unwrap();
+    assert_eq!(first["generation"], 1);
+
+    // The same report and export from a serving master.
+    let port = free_port();
+    let mut master = start_master(&dir, port, &db, &[], "master.log");
+    let addr = format!("http://127.0.0.1:{port}");
+    let rep2 = dir.join("from-master");
+    ok(&run(
+        "master",
+        &[
+            "report",
+            "--experiment",
+            "1",
+            "--addr",
+            &addr,
+            "--out",
+            rep2.to_str().unwrap(),
+        ],
+    ));
+    assert_eq!(
+        read(&rep.join("report.json")),
+        read(&rep2.join("report.json"))
+    );
+    assert_eq!(
+        read(&rep.join("report.html")),
+        read(&rep2.join("report.html"))
+    );
+    let csv2 = ok(&run(
+        "master",
+        &["export", "--experiment", "1", "--addr", &addr],
+    ));
+    assert_eq!(csv2, read(&export));
+    let page2 = dir.join("replay-master.html");
+    ok(&run(
+        "master",
+        &[
+            "replay",
+            "--run",
+            "3",
+            "--addr",
+            &addr,
+            "--out",
+            page2.to_str().unwrap(),
+        ],
+    ));
+    master.kill();
+
+    // Bad input: clear errors, nothing created.
+    let missing = dir.join("nope.sqlite");
+    let e = failed(&run(
+        "master",
+        &[
+            "report",
+            "--experiment",
+            "1",
+            "--db",
+            missing.to_str().unwrap(),
+            "--out",
+            "x",
+        ],
+    ));
+    assert!(e.contains("does not exist"), "{e}");
+    assert!(!missing.exists());
+    let e = failed(&run(
+        "master",
+        &[
+            "report",
+            "--experiment",
+            "9",
+            "--db",
+            db.to_str().unwrap(),
+            "--out",
+            "x",
+        ],
+    ));
+    assert!(e.contains("no experiment 9"), "{e}");
+    let e = failed(&run(
+        "master",
+        &[
+            "replay",
+            "--run",
+            "1",
+            "--generation",
+            "9999",
+            "--db",
+            db.to_str().unwrap(),
+            "--out",
+            "x.html",
+        ],
+    ));
+    assert!(e.contains("has no generation 9999"), "{e}");
+
+    // The replay of a stored champion, in a real browser.
+    let page = dir.join("replay.html");
+    ok(&run(
+        "master",
+        &[
+            "replay",
+            "--run",
+            "3",
+            "--db",
+            db.to_str().unwrap(),
+            "--out",
+            page.to_str().unwrap(),
+        ],
+    ));
+    assert_eq!(
+        read(&page),
+        read(&page2),
+        "the db and the master give the same page"
+    );
+    let (dom, console) = browse(&page, None);
+    assert!(console.is_empty(), "console messages: {console:#?}");
+    assert!(
+        dom.contains("data-selftest=\"ok\""),
+        "the page did not draw every step"
+    );
+    let shot = dir.join("replay.png");
+    browse(&page, Some(&shot));
+    let walls = wall_pixels(&shot);
+    assert!(walls > 500, "the screenshot shows {walls} wall pixels");
+}
+
+#[test]
+fn a_golden_genomes_replay_shows_the_original_codes_fitness() {
+    let dir = TempDir::new("replay-golden");
+    let tsv = read(&repo().join("common/tests/golden/golden.tsv"));
+    let row = tsv
+        .lines()
+        .find(|l| l.starts_with("team_patrol-1M-h1gauss-o8.json"))
+        .expect("the golden row");
+    let cells: Vec<&str> = row.split('\t').collect();
+    let expected: f64 = cells[4].parse().unwrap();
+    let genome = repo().join("common/tests/golden").join(cells[0]);
+    let page = dir.join("golden.html");
+    let stdout = ok(&run(
+        "master",
+        &[
+            "replay",
+            "--genome",
+            genome.to_str().unwrap(),
+            "--domain",
+            "team_patrol",
+            "--method",
+            "1M",
+            "--profile",
+            "original",
+            "--out",
+            page.to_str().unwrap(),
+        ],
+    ));
+    let shown: f64 = stdout
+        .split_whitespace()
+        .nth(3)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| panic!("{stdout}"));
+    assert_eq!(shown, expected, "{stdout}");
+    let (dom, console) = browse(&page, None);
+    assert!(console.is_empty(), "console messages: {console:#?}");
+    assert!(dom.contains("data-selftest=\"ok\""));
+    let e = failed(&run(
+        "master",
+        &[
+            "replay",
+            "--genome",
+            genome.to_str().unwrap(),
+            "--domain",
+            "team_patrol",
+            "--out",
+            "x.html",
+        ],
+    ));
+    assert!(e.contains("--method"), "{e}");
+}
