@@ -178,7 +178,15 @@ pub type StoredChampion = (u32, String, Vec<Vec<u64>>);
 pub struct Store {
     conn: Mutex<Connection>,
     path: String,
+    /// Fault injection for the crash tests (`MBH_FAULT_CHECKPOINT_DELAY_MS`):
+    /// how long each generation's transaction stays open before its commit,
+    /// so that a test can SIGKILL the master in the middle of a checkpoint
+    /// write. Unset in normal use.
+    fault_checkpoint_delay: Option<std::time::Duration>,
 }
+
+/// The environment variable of the checkpoint-write fault hook (tests only).
+pub const FAULT_CHECKPOINT_DELAY_ENV: &str = "MBH_FAULT_CHECKPOINT_DELAY_MS";
 
 const SCHEMA: &str = "
 CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -248,9 +256,14 @@ impl Store {
         }
         conn.execute_batch("PRAGMA foreign_keys=ON; PRAGMA synchronous=NORMAL;")
             .map_err(err)?;
+        let fault_checkpoint_delay = std::env::var(FAULT_CHECKPOINT_DELAY_ENV)
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .map(std::time::Duration::from_millis);
         let store = Store {
             conn: Mutex::new(conn),
             path: shown,
+            fault_checkpoint_delay,
         };
         store.migrate()?;
         Ok(store)
@@ -393,6 +406,15 @@ impl Store {
             params![run_id as i64, r.generation, checkpoint],
         )
         .map_err(self.err())?;
+        if let Some(d) = self.fault_checkpoint_delay {
+            tracing::warn!(
+                run = run_id,
+                generation = r.generation,
+                "fault injection: checkpoint transaction open for {} ms",
+                d.as_millis()
+            );
+            std::thread::sleep(d);
+        }
         tx.execute(
             "UPDATE runs SET generation = ?2, best_fitness = ?3, evaluations = ?4, state = ?5 WHERE id = ?1",
             params![run_id as i64, r.generation, r.best_fitness, evaluations_total as i64, state.as_str()],

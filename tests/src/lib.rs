@@ -83,10 +83,16 @@ pub struct Proc {
 impl Proc {
     /// Starts a binary with arguments, output to `log`.
     pub fn start(binary: &str, args: &[&str], log: &Path) -> Proc {
+        Proc::start_env(binary, args, log, &[])
+    }
+
+    /// Starts a binary with arguments and extra environment variables.
+    pub fn start_env(binary: &str, args: &[&str], log: &Path, env: &[(&str, &str)]) -> Proc {
         let out = std::fs::File::create(log).expect("log file");
         let err = out.try_clone().expect("log file");
         let child = Command::new(bin(binary))
             .args(args)
+            .envs(env.iter().copied())
             .stdin(Stdio::null())
             .stdout(out)
             .stderr(err)

@@ -1,0 +1,259 @@
+//! Fault injection with real processes. Each test disturbs a served run
+//! and asserts that its final history (every generation's champion fitness
+//! bits and genome) equals the undisturbed standalone run's:
+//! - workers SIGKILLed and restarted at seeded random points, 24 times;
+//! - the master SIGKILLed and restarted 6 times, once inside a checkpoint
+//!   transaction (the `MBH_FAULT_CHECKPOINT_DELAY_MS` hook holds it open);
+//! - a worker SIGSTOPped past its lease deadline, then SIGCONTed: its stale
+//!   results are ignored and counted (`mbh_stale_results_total`);
+//! - workers joining and leaving (SIGTERM) during the run.
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use e2e::*;
+
+/// The schedule's generator: splitmix64, so the schedule is fixed by the seed.
+struct Schedule(u64);
+
+impl Schedule {
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce5_e9b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^ (z >> 31)
+    }
+
+    /// A delay in [lo, hi) ms.
+    fn millis(&mut self, lo: u64, hi: u64) -> Duration {
+        Duration::from_millis(lo + self.next() % (hi - lo))
+    }
+}
+
+/// One run of the dual task, long enough to be disturbed many times.
+fn experiment(dir: &TempDir, name: &str, population: u32, generations: u32) -> PathBuf {
+    let p = dir.join(&format!("{name}.toml"));
+    std::fs::write(
+        &p,
+        format!(
+            "name = \"{name}\"\nseed = 23\ndomains = [\"dual_task\"]\nmethods = [\"2M\"]\nruns = 1\n\
+             generations = {generations}\npopulation = {population}\n"
+        ),
+    )
+    .unwrap();
+    p
+}
+
+fn submit(port: u16, toml: &Path) {
+    let addr = format!("http://127.0.0.1:{port}");
+    let o = run(
+        "master",
+        &["submit", toml.to_str().unwrap(), "--addr", &addr],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+fn done(db: &Path) -> bool {
+    runs_done(db) == (1, 1)
+}
+
+fn wait_done(db: &Path, timeout: Duration) {
+    wait_until(timeout, "the run to finish", || done(db));
+}
+
+#[test]
+fn twenty_four_worker_kills_change_nothing() {
+    let dir = TempDir::new("faults-workers");
+    let toml = experiment(&dir, "worker-kills", 300, 120);
+    let reference = standalone_history(&dir, &toml, 2);
+    let port = free_port();
+    let db = dir.join("served.sqlite");
+    let _m = start_master(&dir, port, &db, &[], "master.log");
+    let mut workers: Vec<Proc> = (0..3)
+        .map(|i| start_worker(&dir, port, &format!("w{i}-0"), &[]))
+        .collect();
+    submit(port, &toml);
+    let mut s = Schedule(2026);
+    let mut kills = 0;
+    let mut generations_hit = std::collections::BTreeSet::new();
+    while kills < 24 {
+        std::thread::sleep(s.millis(300, 1300));
+        assert!(
+            !done(&db),
+            "the run finished after {kills} kills: lengthen it"
+        );
+        let i = (s.next() % workers.len() as u64) as usize;
+        workers[i].kill();
+        generations_hit.insert(max_generation(&db));
+        kills += 1;
+        workers[i] = start_worker(&dir, port, &format!("w{i}-{kills}"), &[]);
+    }
+    wait_done(&db, Duration::from_secs(300));
+    assert_eq!(
+        history(&db),
+        reference,
+        "history after {kills} worker kills"
+    );
+    assert!(
+        generations_hit.len() >= 10,
+        "kills landed in only {} generations",
+        generations_hit.len()
+    );
+}
+
+#[test]
+fn six_master_kills_one_inside_a_checkpoint_change_nothing() {
+    let dir = TempDir::new("faults-master");
+    let toml = experiment(&dir, "master-kills", 150, 60);
+    let reference = standalone_history(&dir, &toml, 2);
+    let port = free_port();
+    let db = dir.join("served.sqlite");
+    let _w1 = start_worker(&dir, port, "w1", &[]);
+    let _w2 = start_worker(&dir, port, "w2", &[]);
+    let mut s = Schedule(7);
+    let mut m = start_master(&dir, port, &db, &[], "master-0.log");
+    submit(port, &toml);
+    let mut kills = 0;
+    while kills < 5 {
+        std::thread::sleep(s.millis(300, 1500));
+        assert!(
+            !done(&db),
+            "the run finished after {kills} kills: lengthen it"
+        );
+        m.kill();
+        kills += 1;
+        m = start_master(&dir, port, &db, &[], &format!("master-{kills}.log"));
+    }
+    // The sixth kill lands inside a generation's transaction: the hook holds
+    // it open after the checkpoint row is written, before the commit.
+    m.kill();
+    let log = dir.join("master-hook.log");
+    let before = max_generation(&db);
+    let mut hooked = Proc::start_env(
+        "master",
+        &[
+            "serve",
+            "--listen",
+            &format!("127.0.0.1:{port}"),
+            "--db",
+            db.to_str().unwrap(),
+        ],
+        &log,
+        &[("MBH_FAULT_CHECKPOINT_DELAY_MS", "3000")],
+    );
+    let end = Instant::now() + Duration::from_secs(120);
+    while !std::fs::read_to_string(&log)
+        .unwrap_or_default()
+        .contains("fault injection: checkpoint transaction open")
+    {
+        assert!(Instant::now() < end, "no checkpoint write began");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(500));
+    hooked.kill();
+    kills += 1;
+    assert_eq!(
+        max_generation(&db),
+        before,
+        "the killed transaction left nothing behind"
+    );
+    let _m = start_master(&dir, port, &db, &[], "master-last.log");
+    wait_done(&db, Duration::from_secs(300));
+    assert_eq!(
+        history(&db),
+        reference,
+        "history after {kills} master kills"
+    );
+}
+
+fn metric(port: u16, name: &str) -> f64 {
+    use std::io::{Read, Write};
+    let mut c = std::net::TcpStream::connect(("127.0.0.1", port)).expect("metrics");
+    write!(c, "GET /metrics HTTP/1.0\r\nHost: x\r\n\r\n").unwrap();
+    let mut body = String::new();
+    c.read_to_string(&mut body).unwrap();
+    body.lines()
+        .find(|l| l.starts_with(name) && l[name.len()..].starts_with(' '))
+        .and_then(|l| l.rsplit(' ').next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0.0)
+}
+
+#[test]
+fn a_stalled_workers_stale_results_are_ignored_and_counted() {
+    let dir = TempDir::new("faults-stall");
+    let toml = experiment(&dir, "stall", 150, 30);
+    let reference = standalone_history(&dir, &toml, 1);
+    let port = free_port();
+    let mport = free_port();
+    let db = dir.join("served.sqlite");
+    // Leases expire 1 s after they are due; a worker is only dropped after
+    // 3 silent heartbeat intervals (15 s), so the stalled one keeps its session.
+    let metrics = format!("127.0.0.1:{mport}");
+    let _m = start_master(
+        &dir,
+        port,
+        &db,
+        &[
+            "--lease-min-secs",
+            "1",
+            "--heartbeat-ms",
+            "5000",
+            "--metrics",
+            &metrics,
+        ],
+        "master.log",
+    );
+    let stalled = start_worker(&dir, port, "stalled", &[]);
+    submit(port, &toml);
+    wait_until(Duration::from_secs(60), "generation 3", || {
+        max_generation(&db) >= 3
+    });
+    stalled.signal(19); // SIGSTOP, holding leases
+    let _w = start_worker(&dir, port, "healthy", &[]);
+    std::thread::sleep(Duration::from_secs(4));
+    stalled.signal(18); // SIGCONT: it finishes and sends results of requeued leases
+    wait_until(Duration::from_secs(60), "a stale result", || {
+        metric(mport, "mbh_stale_results_total") >= 1.0
+    });
+    wait_done(&db, Duration::from_secs(300));
+    let stale = metric(mport, "mbh_stale_results_total");
+    assert!(stale >= 1.0);
+    eprintln!("stale results ignored: {stale}");
+    assert_eq!(history(&db), reference);
+}
+
+#[test]
+fn workers_joining_and_leaving_change_nothing() {
+    let dir = TempDir::new("faults-churn");
+    let toml = experiment(&dir, "churn", 150, 40);
+    let reference = standalone_history(&dir, &toml, 1);
+    let port = free_port();
+    let db = dir.join("served.sqlite");
+    let _m = start_master(&dir, port, &db, &[], "master.log");
+    submit(port, &toml);
+    let mut s = Schedule(99);
+    let mut live: Vec<Proc> = vec![start_worker(&dir, port, "first", &[])];
+    let (mut joined, mut left) = (1, 0);
+    while joined < 8 {
+        std::thread::sleep(s.millis(200, 800));
+        assert!(!done(&db), "finished after {joined} joins: lengthen it");
+        if live.len() < 3 {
+            joined += 1;
+            live.push(start_worker(&dir, port, &format!("join-{joined}"), &[]));
+        } else {
+            // A graceful leave: SIGTERM finishes the live leases, then exits 0.
+            let mut w = live.remove((s.next() % live.len() as u64) as usize);
+            w.signal(15);
+            let status = w
+                .wait_exit(Duration::from_secs(60))
+                .expect("the worker exits");
+            assert!(status.success(), "a SIGTERMed worker exits 0: {status:?}");
+            left += 1;
+        }
+    }
+    wait_done(&db, Duration::from_secs(300));
+    assert!(left >= 3, "{left} workers left");
+    assert_eq!(history(&db), reference);
+}
