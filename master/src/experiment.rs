@@ -266,6 +266,87 @@ mod tests {
     }
 
     #[test]
+    fn every_limit_is_accepted_at_and_refused_beyond() {
+        let spec = |domains: &str, methods: &str, runs: u32, extra: &str| {
+            format!(
+                "name = \"t\"\nseed = 1\ndomains = [{domains}]\nmethods = [{methods}]\nruns = {runs}\n\
+                 generations = 5\n{extra}"
+            )
+        };
+        let one = |runs: u32, extra: &str| spec("\"dual_task\"", "\"MT\"", runs, extra);
+        let all_domains = "\"team_patrol\", \"lone_patrol\", \"dual_task\", \"two_rooms\"";
+        let all_methods = "\"1M\", \"SPG\", \"MT\", \"2M\", \"3M\", \"MMP\", \"MMR\", \"MMD\"";
+        // 4 x 8 x 3125 = MAX_RUNS.
+        let per_cell = (MAX_RUNS / 32) as u32;
+        let cases: Vec<(String, Option<&str>)> = vec![
+            (one(MAX_REPLICATES, ""), None),
+            (one(MAX_REPLICATES + 1, ""), Some("experiment field runs")),
+            (spec(all_domains, all_methods, per_cell, ""), None),
+            (
+                spec(all_domains, all_methods, per_cell + 1, ""),
+                Some("more than 100000"),
+            ),
+            (
+                one(1, "").replace(
+                    "generations = 5",
+                    &format!("generations = {MAX_GENERATIONS}"),
+                ),
+                None,
+            ),
+            (
+                one(1, "").replace(
+                    "generations = 5",
+                    &format!("generations = {}", MAX_GENERATIONS + 1),
+                ),
+                Some("experiment field generations"),
+            ),
+            (one(1, &format!("population = {MAX_POPULATION}\n")), None),
+            (
+                one(1, &format!("population = {}\n", MAX_POPULATION + 1)),
+                Some("population"),
+            ),
+            (one(1, "population = 2\n"), None),
+            (one(1, "population = 1\n"), Some("population")),
+            (
+                one(1, "").replace("name = \"t\"", &format!("name = \"{}\"", "n".repeat(200))),
+                None,
+            ),
+            (
+                one(1, "").replace("name = \"t\"", &format!("name = \"{}\"", "n".repeat(201))),
+                Some("experiment field name"),
+            ),
+            (
+                one(1, "").replace("name = \"t\"", "name = \"  \""),
+                Some("experiment field name"),
+            ),
+            (one(1, "stop_at_fitness = nan\n"), Some("stop_at_fitness")),
+            (one(1, "stop_at_fitness = inf\n"), Some("stop_at_fitness")),
+            (one(1, "seed = 1\n"), Some("duplicate key")),
+            (spec("", "\"MT\"", 1, ""), Some("domains")),
+            (
+                spec("\"dual_task\", \"dual_task\"", "\"MT\"", 1, ""),
+                Some("twice"),
+            ),
+            (
+                spec("\"dual_task\"", "\"MT\", \"MT\"", 1, ""),
+                Some("twice"),
+            ),
+            (
+                one(1, "").replace("seed = 1", "seed = -1"),
+                Some("experiment TOML"),
+            ),
+        ];
+        for (text, want) in &cases {
+            match (ExperimentSpec::parse(text), want) {
+                (Ok(_), None) => {}
+                (Err(e), Some(w)) => assert!(e.to_string().contains(w), "{e} lacks {w:?}"),
+                (Ok(_), Some(w)) => panic!("accepted, expected an error with {w:?}"),
+                (Err(e), None) => panic!("refused at the limit: {e}"),
+            }
+        }
+    }
+
+    #[test]
     fn a_small_population_scales_the_species_target() {
         let s = ExperimentSpec::parse(&format!("{OK}population = 60\n")).unwrap();
         let c = &s.plan().unwrap()[0].config;

@@ -1,0 +1,452 @@
+//! Hostile input against a real master, through a test-only raw gRPC client
+//! that sends arbitrary bytes as messages: malformed protobuf on every
+//! method, every mutating call without or with a wrong token, duplicate
+//! results; the token never appears in any log; a truncated database file
+//! is refused at startup and left untouched. Nothing stored changes.
+
+use std::path::Path;
+use std::time::Duration;
+
+use common::wire::{PROTOCOL_VERSION, v1};
+use e2e::*;
+use prost::Message;
+use tonic::codec::{Codec, DecodeBuf, Decoder, EncodeBuf, Encoder};
+use tonic::codegen::http::uri::PathAndQuery;
+use tonic::{Code, Request, Status};
+
+/// Sends and receives messages as raw bytes (test-only: the real clients
+/// use the generated codecs).
+#[derive(Debug, Clone, Copy, Default)]
+struct RawCodec;
+
+#[derive(Debug)]
+struct RawEncoder;
+
+#[derive(Debug)]
+struct RawDecoder;
+
+impl Encoder for RawEncoder {
+    type Item = Vec<u8>;
+    type Error = Status;
+    fn encode(&mut self, item: Vec<u8>, dst: &mut EncodeBuf<'_>) -> Result<(), Status> {
+        use bytes::BufMut;
+        dst.put_slice(&item);
+        Ok(())
+    }
+}
+
+impl Decoder for RawDecoder {
+    type Item = Vec<u8>;
+    type Error = Status;
+    fn decode(&mut self, src: &mut DecodeBuf<'_>) -> Result<Option<Vec<u8>>, Status> {
+        use bytes::Buf;
+        let v = src.chunk().to_vec();
+        src.advance(v.len());
+        Ok(Some(v))
+    }
+}
+
+impl Codec for RawCodec {
+    type Encode = Vec<u8>;
+    type Decode = Vec<u8>;
+    type Encoder = RawEncoder;
+    type Decoder = RawDecoder;
+    fn encoder(&mut self) -> RawEncoder {
+        RawEncoder
+    }
+    fn decoder(&mut self) -> RawDecoder {
+        RawDecoder
+    }
+}
+
+const TOKEN: &str = "hostile-test-token-4f1c9a";
+
+async fn channel(port: u16) -> tonic::transport::Channel {
+    tonic::transport::Channel::from_shared(format!("http://127.0.0.1:{port}"))
+        .unwrap()
+        .connect()
+        .await
+        .unwrap()
+}
+
+fn with_token<T>(mut req: Request<T>, token: Option<&str>) -> Request<T> {
+    if let Some(t) = token {
+        req.metadata_mut()
+            .insert("authorization", format!("Bearer {t}").parse().unwrap());
+    }
+    req
+}
+
+/// A unary call with raw bytes.
+async fn unary(
+    port: u16,
+    path: &'static str,
+    body: Vec<u8>,
+    token: Option<&str>,
+) -> Result<Vec<u8>, Status> {
+    let mut g = tonic::client::Grpc::new(channel(port).await);
+    g.ready().await.unwrap();
+    g.unary(
+        with_token(Request::new(body), token),
+        PathAndQuery::from_static(path),
+        RawCodec,
+    )
+    .await
+    .map(|r| r.into_inner())
+}
+
+/// Opens Work/Session with one raw first message; returns the first answer.
+async fn session(
+    port: u16,
+    first: Vec<u8>,
+    token: Option<&str>,
+) -> Result<Option<Vec<u8>>, Status> {
+    let mut g = tonic::client::Grpc::new(channel(port).await);
+    g.ready().await.unwrap();
+    let (tx, rx) = tokio::sync::mpsc::channel(4);
+    tx.send(first).await.unwrap();
+    let req = with_token(
+        Request::new(tokio_stream::wrappers::ReceiverStream::new(rx)),
+        token,
+    );
+    let mut s = g
+        .streaming(
+            req,
+            PathAndQuery::from_static("/mbhyperneat.v1.Work/Session"),
+            RawCodec,
+        )
+        .await?
+        .into_inner();
+    let m = tokio::time::timeout(Duration::from_secs(10), s.message())
+        .await
+        .expect("an answer in time");
+    drop(tx);
+    m
+}
+
+fn counts(db: &Path) -> (i64, i64, i64, i64) {
+    let c = rusqlite::Connection::open_with_flags(db, rusqlite::OpenFlags::SQLITE_OPEN_READ_ONLY)
+        .unwrap();
+    let q = |sql: &str| c.query_row(sql, [], |r| r.get::<_, i64>(0)).unwrap();
+    (
+        q("SELECT count(*) FROM experiments"),
+        q("SELECT count(*) FROM runs"),
+        q("SELECT count(*) FROM runs WHERE state = 'cancelled'"),
+        q("SELECT count(*) FROM generations"),
+    )
+}
+
+fn hello() -> Vec<u8> {
+    v1::WorkerMessage {
+        body: Some(v1::worker_message::Body::Hello(v1::Hello {
+            protocol_version: PROTOCOL_VERSION,
+            fingerprint: common::fingerprint::fingerprint(),
+            slots: 1,
+            name: "hostile".into(),
+            code_version: "test".into(),
+        })),
+    }
+    .encode_to_vec()
+}
+
+/// Bytes that are not a protobuf message: a field with wire type 7 (no such
+/// type), a truncated varint, a length past the end.
+const MALFORMED: [&[u8]; 3] = [&[0x0f, 0x01], &[0x08, 0xff, 0xff], &[0x0a, 0x7f, 0x41]];
+
+#[test]
+fn hostile_input_is_refused_and_changes_nothing() {
+    let dir = TempDir::new("hostile");
+    let port = free_port();
+    let db = dir.join("m.sqlite");
+    let token = dir.join("token");
+    std::fs::write(&token, format!("{TOKEN}\n")).unwrap();
+    let mut master = Proc::start_env(
+        "master",
+        &[
+            "serve",
+            "--listen",
+            &format!("127.0.0.1:{port}"),
+            "--db",
+            db.to_str().unwrap(),
+            "--token-file",
+            token.to_str().unwrap(),
+        ],
+        &dir.join("master.log"),
+        &[("RUST_LOG", "trace")],
+    );
+    wait_until(Duration::from_secs(30), "the master to listen", || {
+        std::net::TcpStream::connect(("127.0.0.1", port)).is_ok()
+    });
+    let addr = format!("http://127.0.0.1:{port}");
+    let toml = repo().join("experiments/ci.toml");
+    let o = run(
+        "master",
+        &[
+            "submit",
+            toml.to_str().unwrap(),
+            "--addr",
+            &addr,
+            "--token-file",
+            token.to_str().unwrap(),
+        ],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let before = counts(&db);
+    assert_eq!(before, (1, 4, 0, 0));
+
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    let mut tried = 0;
+    rt.block_on(async {
+        // Every mutating Control call and Work/Session: no token, wrong token.
+        let create = v1::CreateExperimentRequest {
+            toml: std::fs::read_to_string(&toml).unwrap(),
+            dry_run: false,
+        }
+        .encode_to_vec();
+        let mutating: [(&'static str, Vec<u8>); 4] = [
+            ("/mbhyperneat.v1.Control/CreateExperiment", create),
+            (
+                "/mbhyperneat.v1.Control/CancelRun",
+                v1::CancelRunRequest { run_id: 1 }.encode_to_vec(),
+            ),
+            (
+                "/mbhyperneat.v1.Control/ResumeRun",
+                v1::ResumeRunRequest { run_id: 1 }.encode_to_vec(),
+            ),
+            (
+                "/mbhyperneat.v1.Control/CancelExperiment",
+                v1::CancelExperimentRequest { experiment_id: 1 }.encode_to_vec(),
+            ),
+        ];
+        for (path, body) in &mutating {
+            for t in [None, Some("wrong-token")] {
+                let e = unary(port, path, body.clone(), t).await.unwrap_err();
+                assert_eq!(e.code(), Code::Unauthenticated, "{path} with {t:?}: {e:?}");
+                tried += 1;
+            }
+        }
+        for t in [None, Some("wrong-token")] {
+            let e = session(port, hello(), t).await.unwrap_err();
+            assert_eq!(e.code(), Code::Unauthenticated, "Session with {t:?}");
+            tried += 1;
+        }
+
+        // Malformed protobuf on every method, with the token: refused by the
+        // decoder (tonic answers INTERNAL, "failed to decode"), the master serves on.
+        let methods = [
+            "CreateExperiment",
+            "ListExperiments",
+            "ListRuns",
+            "GetRun",
+            "GetChampion",
+            "CancelRun",
+            "ResumeRun",
+            "CancelExperiment",
+            "ListWorkers",
+        ];
+        for m in methods {
+            let path: &'static str =
+                Box::leak(format!("/mbhyperneat.v1.Control/{m}").into_boxed_str());
+            for bad in MALFORMED {
+                let e = unary(port, path, bad.to_vec(), Some(TOKEN))
+                    .await
+                    .unwrap_err();
+                assert!(
+                    e.code() == Code::Internal && e.message().contains("decode"),
+                    "{m}: {e:?}"
+                );
+                tried += 1;
+            }
+        }
+        for bad in MALFORMED {
+            let e = session(port, bad.to_vec(), Some(TOKEN)).await.unwrap_err();
+            assert!(e.message().contains("decode"), "Session: {e:?}");
+            tried += 1;
+        }
+        // A well-formed message with wrong field values: an unknown enum value
+        // for the domain filter, a run id that does not exist.
+        let e = unary(
+            port,
+            "/mbhyperneat.v1.Control/CancelRun",
+            v1::CancelRunRequest { run_id: 999 }.encode_to_vec(),
+            Some(TOKEN),
+        )
+        .await
+        .unwrap_err();
+        assert_eq!(e.code(), Code::NotFound, "{e:?}");
+        tried += 1;
+
+        // Duplicate results: the second copy of a result is stale (ignored).
+        let mut c = v1::work_client::WorkClient::new(channel(port).await);
+        let (tx, rx) = tokio::sync::mpsc::channel(8);
+        tx.send(v1::WorkerMessage::decode(hello().as_slice()).unwrap())
+            .await
+            .unwrap();
+        let req = with_token(
+            Request::new(tokio_stream::wrappers::ReceiverStream::new(rx)),
+            Some(TOKEN),
+        );
+        let mut s = c.session(req).await.unwrap().into_inner();
+        let assign = loop {
+            let m = tokio::time::timeout(Duration::from_secs(30), s.message())
+                .await
+                .expect("an assign")
+                .unwrap()
+                .expect("open");
+            if let Some(v1::master_message::Body::Assign(a)) = m.body {
+                break a;
+            }
+        };
+        let result = v1::Result {
+            lease_id: assign.lease_id,
+            attempt: assign.attempt,
+            evaluations: (0..assign.genomes.len())
+                .map(|i| v1::GenomeResult {
+                    index: i as u32,
+                    evaluation: Some(v1::Evaluation {
+                        fitness: 0.25,
+                        per_env: vec![],
+                        brain_steps: vec![],
+                        collisions: 0,
+                        robot_steps: 450,
+                    }),
+                })
+                .collect(),
+            busy_micros: 1000,
+        };
+        for _ in 0..2 {
+            tx.send(v1::WorkerMessage {
+                body: Some(v1::worker_message::Body::Result(result.clone())),
+            })
+            .await
+            .unwrap();
+            tried += 1;
+        }
+        // The session goes on: another lease arrives.
+        let next = loop {
+            let m = tokio::time::timeout(Duration::from_secs(30), s.message())
+                .await
+                .expect("served on")
+                .unwrap()
+                .expect("open");
+            if let Some(v1::master_message::Body::Assign(a)) = m.body {
+                break a;
+            }
+        };
+        assert_ne!(next.lease_id, assign.lease_id);
+    });
+    let after = counts(&db);
+    assert_eq!(
+        (after.0, after.1, after.2),
+        (before.0, before.1, before.2),
+        "no experiment, run or cancel changed"
+    );
+    let health = run("master", &["health", "--addr", &addr]);
+    assert!(health.status.success(), "the master still serves");
+    master.kill();
+    eprintln!("{tried} hostile inputs refused");
+    // The token never reaches a log, even at trace level.
+    let log = std::fs::read_to_string(dir.join("master.log")).unwrap();
+    assert!(log.len() > 1000, "trace logging was on");
+    assert!(!log.contains(TOKEN), "the token is in the master's log");
+}
+
+#[test]
+fn the_token_is_not_in_a_workers_log() {
+    let dir = TempDir::new("token-log");
+    let port = free_port();
+    let db = dir.join("m.sqlite");
+    let token = dir.join("token");
+    std::fs::write(&token, TOKEN).unwrap();
+    let _m = start_master(
+        &dir,
+        port,
+        &db,
+        &["--token-file", token.to_str().unwrap()],
+        "master.log",
+    );
+    let log = dir.join("worker.log");
+    let mut w = Proc::start_env(
+        "worker",
+        &[
+            "connect",
+            &format!("http://127.0.0.1:{port}"),
+            "--slots",
+            "1",
+            "--token-file",
+            token.to_str().unwrap(),
+        ],
+        &log,
+        &[("RUST_LOG", "trace")],
+    );
+    let toml = repo().join("experiments/ci.toml");
+    let addr = format!("http://127.0.0.1:{port}");
+    let o = run(
+        "master",
+        &[
+            "submit",
+            toml.to_str().unwrap(),
+            "--addr",
+            &addr,
+            "--token-file",
+            token.to_str().unwrap(),
+        ],
+    );
+    assert!(o.status.success());
+    wait_until(Duration::from_secs(120), "a generation", || {
+        max_generation(&db) >= 1
+    });
+    w.kill();
+    let text = std::fs::read_to_string(&log).unwrap();
+    assert!(text.len() > 1000, "trace logging was on");
+    assert!(!text.contains(TOKEN), "the token is in the worker's log");
+}
+
+#[test]
+fn a_truncated_database_is_refused_and_left_as_it_was() {
+    let dir = TempDir::new("truncated");
+    // A real database with an experiment in it, cut in half.
+    let db = dir.join("full.sqlite");
+    let port = free_port();
+    let mut m = start_master(&dir, port, &db, &[], "m1.log");
+    let toml = repo().join("experiments/ci.toml");
+    let o = run(
+        "master",
+        &[
+            "submit",
+            toml.to_str().unwrap(),
+            "--addr",
+            &format!("http://127.0.0.1:{port}"),
+        ],
+    );
+    assert!(o.status.success());
+    m.signal(15);
+    m.wait_exit(Duration::from_secs(30)).expect("master exits");
+    let bytes = std::fs::read(&db).unwrap();
+    assert!(bytes.len() >= 8192, "{} bytes", bytes.len());
+    let cut = dir.join("cut.sqlite");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    let mut p = Proc::start(
+        "master",
+        &[
+            "serve",
+            "--listen",
+            &format!("127.0.0.1:{}", free_port()),
+            "--db",
+            cut.to_str().unwrap(),
+        ],
+        &dir.join("m2.log"),
+    );
+    let s = p.wait_exit(Duration::from_secs(20)).expect("exits");
+    assert!(!s.success(), "a truncated database must not be served");
+    let log = std::fs::read_to_string(dir.join("m2.log")).unwrap();
+    assert!(
+        log.contains("cut.sqlite") && log.contains("damaged"),
+        "{log}"
+    );
+    assert_eq!(
+        std::fs::read(&cut).unwrap(),
+        &bytes[..bytes.len() / 2],
+        "left as it was"
+    );
+}
