@@ -1,6 +1,8 @@
 //! Prometheus metrics (`master serve --metrics ADDR`): evaluations,
-//! robot-steps, live leases, requeues, stale results, workers and each run's
-//! generation, refreshed from the scheduler twice a second.
+//! robot-steps, live leases, requeues, stale and duplicate results, workers
+//! and each run's generation, refreshed from the scheduler twice a second;
+//! the lease round-trip histogram (`mbh_lease_rtt_seconds`, a summary with
+//! quantiles) is recorded by the scheduler as results arrive.
 
 use std::net::SocketAddr;
 
@@ -23,6 +25,7 @@ pub fn record(s: &Scheduler) {
     metrics::counter!("mbh_stale_results_total").absolute(c.stale_results);
     metrics::counter!("mbh_rejects_total").absolute(c.rejects);
     metrics::counter!("mbh_invalid_results_total").absolute(c.invalid_results);
+    metrics::counter!("mbh_duplicate_evaluations_total").absolute(c.duplicate_evaluations);
     metrics::gauge!("mbh_live_leases").set(s.live_leases() as f64);
     metrics::gauge!("mbh_workers").set(s.workers().count() as f64);
     let (mut running, mut paused) = (0, 0);

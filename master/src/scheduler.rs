@@ -144,6 +144,9 @@ pub struct Counters {
     pub rejects: u64,
     /// Invalid results.
     pub invalid_results: u64,
+    /// Evaluations that arrived for a genome already evaluated (never
+    /// expected: a requeued batch's old lease is no longer live).
+    pub duplicate_evaluations: u64,
 }
 
 /// What became of a Result.
@@ -572,6 +575,10 @@ impl Scheduler {
             w.rate = Some(w.rate.map_or(rate, |old| 0.7 * old + 0.3 * rate));
         }
         self.counters.evaluations += n as u64;
+        // Issue to result, as the master sees it (queueing, transfer,
+        // evaluation and the return trip).
+        metrics::histogram!("mbh_lease_rtt_seconds")
+            .record(now.duration_since(l.issued).as_secs_f64());
         let slot = self.runs.get_mut(&l.run).expect("lease run");
         for (i, g) in r.evaluations.into_iter().enumerate() {
             let e = g.evaluation.expect("checked above");
@@ -579,6 +586,8 @@ impl Scheduler {
             let k = l.batch.start + i;
             if slot.results[k].is_none() {
                 slot.received += 1;
+            } else {
+                self.counters.duplicate_evaluations += 1;
             }
             slot.results[k] = Some(EvalResult {
                 fitness: e.fitness,
