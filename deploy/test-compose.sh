@@ -7,7 +7,7 @@
 #    stage on top of it (the same stage users build; only its base and the
 #    source of the binaries differ);
 # 3. starts deploy/docker-compose.yml with two workers, submits
-#    experiments/smoke.toml, queries it with grpcurl, kills one worker
+#    deploy/compose-test.toml, queries it with grpcurl, kills one worker
 #    container mid-run, cuts the other off the network and reconnects it;
 # 4. waits for completion and checks that every run's history (each
 #    generation's champion fitness and genome) equals a standalone run's.
@@ -100,10 +100,10 @@ for s in mbhyperneat.v1.Control mbhyperneat.v1.Work grpc.health.v1.Health; do
     grep -qx "$s" <<<"$services" || { say "$s not listed by grpcurl"; exit 1; }
 done
 
-say "submitting experiments/smoke.toml"
+say "submitting deploy/compose-test.toml"
 # (Outputs are captured, not piped into head or grep -q: under pipefail a
 # writer killed by SIGPIPE would fail the script.)
-submitted=$($M submit experiments/smoke.toml --addr "$addr" --token-file "$work/token")
+submitted=$($M submit deploy/compose-test.toml --addr "$addr" --token-file "$work/token")
 echo "${submitted%%$'\n'*}"
 runs=$($M status --addr "$addr" | awk 'NR > 1' | wc -l)
 run1=$(grpcurl -plaintext -d '{"run_id": 1}' "127.0.0.1:$port" mbhyperneat.v1.Control/GetRun)
@@ -149,7 +149,7 @@ docker exec "$master_container" master backup --db /data/mbh.sqlite --out /tmp/b
 docker cp "$master_container:/tmp/backup.sqlite" "$work/cluster.sqlite"
 
 say "running the same experiment standalone for reference"
-$M run experiments/smoke.toml --db "$work/standalone.sqlite" --out "$work/out" >/dev/null 2>&1
+$M run deploy/compose-test.toml --db "$work/standalone.sqlite" --out "$work/out" >/dev/null 2>&1
 
 python3 - "$work/cluster.sqlite" "$work/standalone.sqlite" <<'EOF'
 import sqlite3, sys

@@ -1,7 +1,11 @@
 #!/usr/bin/env bash
-# The whole test suite: formatting, lints, every test, the glibc path of the
-# goldens, and a one-iteration run of the benches. `.ci/run` calls this.
-#   scripts/test.sh           everything CI runs
+# The whole test suite: formatting, lints, every test (end-to-end tests run
+# the release binaries through MBH_BIN_DIR), the glibc path of the goldens,
+# the compose cluster test, 20 s of fuzzing per target and a one-iteration
+# run of the benches. `.ci/run` calls this.
+#   scripts/test.sh                       everything CI runs
+#   MBH_FUZZ_SECONDS=600 scripts/test.sh  with 10 minutes of fuzzing per target
+# The load test is ignored by default: see docs/reliability.md.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -47,6 +51,9 @@ cargo test -p common --no-default-features --test golden --test change_detectors
 
 step "compose cluster in Docker (deploy/test-compose.sh; skips without Docker)"
 bash deploy/test-compose.sh
+
+step "fuzzing: each libFuzzer target for 20 s (scripts/fuzz.sh; RUSTC_BOOTSTRAP=1, --sanitizer none)"
+bash scripts/fuzz.sh "${MBH_FUZZ_SECONDS:-20}"
 
 step "benches build and run once (no timing)"
 cargo bench -p common --bench evaluate -- --test >/dev/null
