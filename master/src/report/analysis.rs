@@ -28,7 +28,8 @@ pub const USE_SHARE: f64 = 0.05;
 pub struct Curve {
     /// Method.
     pub method: Method,
-    /// Per generation from 1: runs contributing, mean, band low, band high.
+    /// Per generation from 1 that every run of the method has reached (a
+    /// finished run keeps its final value): runs, mean, band low, band high.
     pub points: Vec<CurvePoint>,
 }
 
@@ -257,7 +258,9 @@ fn analyse_domain(data: &ExperimentData, domain: Domain) -> DomainAnalysis {
             let points = (1..=last)
                 .filter_map(|g| {
                     let v: Vec<f64> = mine.iter().filter_map(|r| value_at(r, g)).collect();
-                    (!v.is_empty()).then(|| {
+                    // Only generations every run of the method has reached: an
+                    // unfinished run dropping out would bias the mean.
+                    (v.len() == mine.len()).then(|| {
                         let (mean, low, high) = mean_band(&v);
                         CurvePoint {
                             generation: g,

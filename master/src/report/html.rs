@@ -72,8 +72,11 @@ pub fn page(data: &ExperimentData, domains: &[DomainAnalysis], svgs: &[String]) 
         version = env!("CARGO_PKG_VERSION"),
     );
     if done < data.runs.len() {
-        h += "<p><b>Not every run is done:</b> unfinished runs contribute up to their \
-              latest generation, and the tests compare whatever is stored.</p>\n";
+        h += "<p><b>Not every run is done.</b> Each curve ends at the last generation \
+              every run of its method has reached. In the tests, an unfinished dual-task run \
+              that has not yet reached fitness 1 counts as the generation limit, as a run that \
+              never does: its true value is censored at its current generation, so these \
+              tests show what the stored history supports, not the final result.</p>\n";
     }
     h += "<p>Figures: mean champion fitness of each generation (that generation's \
           champion, not the best so far; a run stopped by the stop fitness keeps its final \
