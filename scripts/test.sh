@@ -34,20 +34,23 @@ cargo fmt --all -- --check
 step "cargo clippy --all-targets -- -D warnings"
 cargo clippy --workspace --all-targets -- -D warnings
 
+# Everything is built once, with the release profile: the end-to-end tests
+# run real experiments (the smoke experiment among them), ten times slower
+# in a debug build, and the compose test needs the release binaries anyway.
 step "release binaries (the end-to-end tests run them: MBH_BIN_DIR)"
 cargo build --release --quiet -p master -p worker
 export MBH_BIN_DIR="$PWD/target/release"
 
-step "tests"
+step "tests (release profile)"
 if cargo nextest --version >/dev/null 2>&1; then
-    cargo nextest run --workspace --no-fail-fast
-    cargo test --workspace --doc
+    cargo nextest run --workspace --release --no-fail-fast
+    cargo test --workspace --release --doc
 else
-    cargo test --workspace --no-fail-fast
+    cargo test --workspace --release --no-fail-fast
 fi
 
 step "goldens with the platform libm (--no-default-features)"
-cargo test -p common --no-default-features --test golden --test change_detectors
+cargo test -p common --release --no-default-features --test golden --test change_detectors
 
 step "compose cluster in Docker (deploy/test-compose.sh; skips without Docker)"
 bash deploy/test-compose.sh
