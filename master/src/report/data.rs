@@ -55,6 +55,36 @@ pub struct GenPoint {
     pub evaluations: u64,
 }
 
+impl From<&crate::store::GenerationRow> for GenPoint {
+    fn from(g: &crate::store::GenerationRow) -> GenPoint {
+        GenPoint {
+            generation: g.generation,
+            champion_fitness: g.champion_fitness,
+            best_fitness: g.best_fitness,
+            mean_fitness: g.mean_fitness,
+            species: g.species,
+            champion_modules: g.champion_modules,
+            champion_brains_used: g.champion_brains_used,
+            evaluations: g.evaluations,
+        }
+    }
+}
+
+impl From<&v1::GenerationSummary> for GenPoint {
+    fn from(g: &v1::GenerationSummary) -> GenPoint {
+        GenPoint {
+            generation: g.generation,
+            champion_fitness: g.champion_fitness,
+            best_fitness: g.best_fitness,
+            mean_fitness: g.mean_fitness,
+            species: g.species,
+            champion_modules: g.champion_modules,
+            champion_brains_used: g.champion_brains_used,
+            evaluations: g.evaluations,
+        }
+    }
+}
+
 /// The last stored champion of a run: what the brains-used analysis needs.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct FinalChampion {
@@ -120,16 +150,7 @@ impl ExperimentData {
             let history = store
                 .generations(r.id, 1)?
                 .into_iter()
-                .map(|g| GenPoint {
-                    generation: g.generation,
-                    champion_fitness: g.champion_fitness,
-                    best_fitness: g.best_fitness,
-                    mean_fitness: g.mean_fitness,
-                    species: g.species,
-                    champion_modules: g.champion_modules,
-                    champion_brains_used: g.champion_brains_used,
-                    evaluations: g.evaluations,
-                })
+                .map(|g| GenPoint::from(&g))
                 .collect();
             let champion =
                 store
@@ -208,16 +229,7 @@ impl ExperimentData {
                     .map_err(rpc)?
                     .into_inner();
                 while let Some(g) = stream.message().await.map_err(rpc)? {
-                    history.push(GenPoint {
-                        generation: g.generation,
-                        champion_fitness: g.champion_fitness,
-                        best_fitness: g.best_fitness,
-                        mean_fitness: g.mean_fitness,
-                        species: g.species,
-                        champion_modules: g.champion_modules,
-                        champion_brains_used: g.champion_brains_used,
-                        evaluations: g.evaluations,
-                    });
+                    history.push(GenPoint::from(&g));
                     if g.generation >= st.generation {
                         break;
                     }
