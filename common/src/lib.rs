@@ -27,6 +27,7 @@ pub mod rng;
 pub mod sample;
 pub mod scene;
 pub mod scripted;
+pub mod stdout;
 pub mod substrate;
 pub mod wire;
 

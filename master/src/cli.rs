@@ -11,6 +11,7 @@ use anyhow::{Context, bail};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use common::wire::v1;
 use common::{Domain, Method, ProfileKind};
+use common::{out, outln};
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use tokio::net::TcpListener;
 use tonic::service::Interceptor;
@@ -533,26 +534,32 @@ pub async fn main(cli: Cli) -> anyhow::Result<()> {
                 let plans = spec
                     .plan()
                     .map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))?;
-                println!("{} runs would be created:", plans.len());
+                outln!("{} runs would be created:", plans.len())?;
                 plans
                     .iter()
                     .map(|p| crate::service::control::spec_of(0, p))
                     .collect()
             } else {
                 let r = create_experiment(&mut control_client(&client).await?, toml).await?;
-                println!(
+                outln!(
                     "experiment {} created with {} runs:",
                     r.experiment_id,
                     r.runs.len()
-                );
+                )?;
                 r.runs
             };
             for s in &runs {
                 let (d, m) = names(s);
-                println!(
+                outln!(
                     "  run {:>5}  {:<12} {:<4} replicate {:>3}  population {:>4}  generations {}  seed {:#018x}",
-                    s.run_id, d, m, s.replicate, s.population, s.generations, s.seed
-                );
+                    s.run_id,
+                    d,
+                    m,
+                    s.replicate,
+                    s.population,
+                    s.generations,
+                    s.seed
+                )?;
             }
         }
         Command::Status { run, client } => {
@@ -572,7 +579,7 @@ pub async fn main(cli: Cli) -> anyhow::Result<()> {
                         .runs
                 }
             };
-            print!("{}", status_table(&runs));
+            out!("{}", status_table(&runs))?;
         }
         Command::Watch { run, client } => {
             let mut c = control_client(&client).await?;
@@ -585,7 +592,7 @@ pub async fn main(cli: Cli) -> anyhow::Result<()> {
                 .map_err(status_error)?
                 .into_inner();
             while let Some(g) = s.message().await.map_err(status_error)? {
-                println!(
+                outln!(
                     "run {} generation {:>5}  champion {:.6}  best {:.6}  mean {:.6}  species {:>3}  modules {}  brains {}  {}",
                     g.run_id,
                     g.generation,
@@ -596,7 +603,7 @@ pub async fn main(cli: Cli) -> anyhow::Result<()> {
                     g.champion_modules,
                     g.champion_brains_used,
                     state_name(g.state)
-                );
+                )?;
             }
         }
         Command::Cancel { run, client } => {
@@ -604,14 +611,14 @@ pub async fn main(cli: Cli) -> anyhow::Result<()> {
                 .await?
                 .cancel_run(v1::CancelRunRequest { run_id: run })
                 .await;
-            print!("{}", status_table(&[r.map_err(status_error)?.into_inner()]));
+            out!("{}", status_table(&[r.map_err(status_error)?.into_inner()]))?;
         }
         Command::Resume { run, client } => {
             let r = control_client(&client)
                 .await?
                 .resume_run(v1::ResumeRunRequest { run_id: run })
                 .await;
-            print!("{}", status_table(&[r.map_err(status_error)?.into_inner()]));
+            out!("{}", status_table(&[r.map_err(status_error)?.into_inner()]))?;
         }
         Command::Workers { client } => {
             let r = control_client(&client)
@@ -619,12 +626,17 @@ pub async fn main(cli: Cli) -> anyhow::Result<()> {
                 .list_workers(v1::ListWorkersRequest {})
                 .await;
             let workers = r.map_err(status_error)?.into_inner().workers;
-            println!(
+            outln!(
                 "{:>6} {:<24} {:>5} {:>7} {:>12} {:>10}",
-                "id", "name", "slots", "leases", "evaluations", "evals/s"
-            );
+                "id",
+                "name",
+                "slots",
+                "leases",
+                "evaluations",
+                "evals/s"
+            )?;
             for w in workers {
-                println!(
+                outln!(
                     "{:>6} {:<24} {:>5} {:>7} {:>12} {:>10.1}",
                     w.worker_id,
                     w.name,
@@ -632,7 +644,7 @@ pub async fn main(cli: Cli) -> anyhow::Result<()> {
                     w.live_leases,
                     w.evaluations,
                     w.evaluations_per_second
-                );
+                )?;
             }
         }
         Command::Health { client } => {
@@ -648,7 +660,7 @@ pub async fn main(cli: Cli) -> anyhow::Result<()> {
             if r.status != tonic_health::pb::health_check_response::ServingStatus::Serving as i32 {
                 bail!("master is not serving (status {})", r.status);
             }
-            println!("serving");
+            outln!("serving")?;
         }
         Command::Report {
             experiment,
@@ -664,18 +676,18 @@ pub async fn main(cli: Cli) -> anyhow::Result<()> {
                     format!("Kruskal-Wallis H = {:.3}, p = {:.3e}", k.h, k.p)
                 });
                 let order: Vec<&str> = a.order.iter().map(|m| m.as_str()).collect();
-                println!(
+                outln!(
                     "{}: {} worst to best: {}; {kw}",
                     a.domain,
                     a.measure.label(),
                     order.join(" < ")
-                );
+                )?;
             }
-            println!(
+            outln!(
                 "report written to {} ({} files)",
                 files.html.display(),
                 files.all.len()
-            );
+            )?;
         }
         Command::Export {
             experiment,
@@ -753,22 +765,22 @@ pub async fn main(cli: Cli) -> anyhow::Result<()> {
             .map_err(|e| anyhow::anyhow!("{e}"))?;
             std::fs::write(&out, page)
                 .with_context(|| format!("cannot write {}", out.display()))?;
-            println!(
+            outln!(
                 "replay of fitness {} ({} robot-steps) written to {}",
                 eval.fitness,
                 eval.robot_steps,
                 out.display()
-            );
+            )?;
         }
         Command::Stats { file } => {
             let text = std::fs::read_to_string(&file)
                 .with_context(|| format!("cannot read {}", file.display()))?;
             let groups = crate::report::stats::parse_groups(&text)
                 .map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))?;
-            println!(
+            outln!(
                 "{}",
                 serde_json::to_string_pretty(&crate::report::stats::analyse(&groups))?
-            );
+            )?;
         }
         Command::Backup { db, out } => {
             if out.exists() {
@@ -778,7 +790,7 @@ pub async fn main(cli: Cli) -> anyhow::Result<()> {
                 );
             }
             Store::backup(&db, &out)?;
-            println!("backed up {} to {}", db.display(), out.display());
+            outln!("backed up {} to {}", db.display(), out.display())?;
         }
     }
     Ok(())
@@ -968,18 +980,27 @@ async fn standalone(
     let _ = stop_tx.send(());
     let _ = tokio::time::timeout(Duration::from_secs(35), server).await;
 
-    println!(
+    outln!(
         "\nexperiment {} '{}' done in {secs:.1}s: {evaluations} evaluations, {:.0} evaluations/s",
         created.experiment_id,
         spec.name,
         evaluations as f64 / secs
-    );
-    println!(
+    )?;
+    outln!(
         "{:>5} {:<12} {:<4} {:>3} {:>6} {:>10} {:>10} {:>8} {:>7} {:>6}",
-        "run", "domain", "meth", "rep", "gens", "champion", "best", "solved@", "modules", "brains"
-    );
+        "run",
+        "domain",
+        "meth",
+        "rep",
+        "gens",
+        "champion",
+        "best",
+        "solved@",
+        "modules",
+        "brains"
+    )?;
     for s in &summaries {
-        println!(
+        outln!(
             "{:>5} {:<12} {:<4} {:>3} {:>6} {:>10.6} {:>10.6} {:>8} {:>7} {:>6}",
             s.run,
             s.domain.as_str(),
@@ -991,7 +1012,7 @@ async fn standalone(
             s.solved_at.map_or("-".into(), |g| g.to_string()),
             s.champion_modules,
             s.champion_brains_used
-        );
+        )?;
     }
     let dir = out.join(format!("experiment-{}", created.experiment_id));
     std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
@@ -1009,7 +1030,7 @@ async fn standalone(
         dir.join("summary.json"),
         serde_json::to_string_pretty(&summary)?,
     )?;
-    println!("summary written to {}", dir.join("summary.json").display());
+    outln!("summary written to {}", dir.join("summary.json").display())?;
     let (db, id, report_dir) = (db.to_path_buf(), created.experiment_id, dir.clone());
     let files = tokio::task::spawn_blocking(move || -> anyhow::Result<_> {
         let store = Store::open_existing(&db)?;
@@ -1017,9 +1038,9 @@ async fn standalone(
         Ok(crate::report::write_report(&data, &report_dir)?)
     })
     .await??;
-    println!(
+    outln!(
         "report written to {} (figures, tests, CSV and JSON)",
         files.html.display()
-    );
+    )?;
     Ok(())
 }

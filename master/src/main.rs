@@ -4,20 +4,7 @@ use std::process::ExitCode;
 
 use clap::Parser;
 
-/// Output into a closed pipe (`master status | head`) ends the process
-/// quietly, as for other command-line tools, instead of a panic: Rust
-/// ignores SIGPIPE by default, which turns the write into an error.
-fn restore_sigpipe() {
-    #[cfg(unix)]
-    // SAFETY: setting a signal's disposition to the default before any
-    // other thread exists has no memory-safety preconditions.
-    unsafe {
-        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
-    }
-}
-
 fn main() -> ExitCode {
-    restore_sigpipe();
     let cli = match master::cli::Cli::try_parse() {
         Ok(cli) => cli,
         Err(e) if !e.use_stderr() => {
@@ -47,6 +34,8 @@ fn main() -> ExitCode {
     };
     match rt.block_on(master::cli::main(cli)) {
         Ok(()) => ExitCode::SUCCESS,
+        // Output into a closed pipe (`| head`) ends the command quietly.
+        Err(e) if common::stdout::is_broken_pipe(e.as_ref()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
             ExitCode::FAILURE

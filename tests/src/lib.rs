@@ -276,3 +276,10 @@ pub fn standalone_history(dir: &TempDir, toml: &Path, workers: usize) -> Vec<His
     );
     history(&db)
 }
+
+/// The last `lines` lines of a log file, for failure messages.
+pub fn tail(path: &Path, lines: usize) -> String {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| format!("<{e}>"));
+    let all: Vec<&str> = text.lines().collect();
+    all[all.len().saturating_sub(lines)..].join("\n")
+}

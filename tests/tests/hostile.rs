@@ -342,7 +342,12 @@ fn hostile_input_is_refused_and_changes_nothing() {
         "no experiment, run or cancel changed"
     );
     let health = run("master", &["health", "--addr", &addr]);
-    assert!(health.status.success(), "the master still serves");
+    assert!(
+        health.status.success(),
+        "the master still serves: {}\nmaster log tail:\n{}",
+        String::from_utf8_lossy(&health.stderr),
+        tail(&dir.join("master.log"), 40)
+    );
     master.kill();
     eprintln!("{tried} hostile inputs refused");
     // The token never reaches a log, even at trace level.
@@ -449,4 +454,78 @@ fn a_truncated_database_is_refused_and_left_as_it_was() {
         &bytes[..bytes.len() / 2],
         "left as it was"
     );
+}
+
+/// A peer that hangs up while the master or a worker writes to its socket
+/// raises SIGPIPE (sockets are written with `writev`): a serving master and a
+/// connected worker must ignore it. A master died this way when a test client
+/// hung up mid-message, under load only; the signal itself makes it certain.
+#[test]
+fn sigpipe_kills_neither_a_serving_master_nor_a_connected_worker() {
+    let dir = TempDir::new("sigpipe");
+    let port = free_port();
+    let db = dir.join("m.sqlite");
+    let mut master = start_master(&dir, port, &db, &[], "master.log");
+    let mut worker = start_worker(&dir, port, "w", &[]);
+    let addr = format!("http://127.0.0.1:{port}");
+    wait_until(Duration::from_secs(30), "the worker to connect", || {
+        let o = run("master", &["workers", "--addr", &addr]);
+        String::from_utf8_lossy(&o.stdout).lines().count() > 1
+    });
+    master.signal(13); // SIGPIPE
+    worker.signal(13);
+    std::thread::sleep(Duration::from_millis(500));
+    assert!(
+        master.wait_exit(Duration::ZERO).is_none(),
+        "the master died of SIGPIPE"
+    );
+    assert!(
+        worker.wait_exit(Duration::ZERO).is_none(),
+        "the worker died of SIGPIPE"
+    );
+    let health = run("master", &["health", "--addr", &addr]);
+    assert!(health.status.success(), "the master still serves");
+}
+
+/// A client command whose output pipe closes early (`| head -1`) ends quietly
+/// with success, for both binaries.
+#[test]
+fn a_closed_stdout_ends_a_command_quietly() {
+    use std::process::{Command, Stdio};
+    let paper = repo().join("experiments/paper.toml");
+    let cases: [(&str, Vec<&str>); 2] = [
+        (
+            "master",
+            vec!["submit", paper.to_str().unwrap(), "--dry-run"],
+        ),
+        (
+            "worker",
+            vec![
+                "bench",
+                "--genomes",
+                "2",
+                "--domain",
+                "dual_task",
+                "--method",
+                "1M,MT,2M,3M",
+            ],
+        ),
+    ];
+    for (binary, args) in cases {
+        let mut child = Command::new(bin(binary))
+            .args(&args)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        // Read nothing: close the pipe at once, as `| head -0` would.
+        drop(child.stdout.take());
+        let o = child.wait_with_output().unwrap();
+        assert!(o.status.success(), "{binary} {args:?}: {:?}", o.status);
+        assert!(
+            o.stderr.is_empty(),
+            "{binary} {args:?} printed: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    }
 }

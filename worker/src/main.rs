@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::{Parser, Subcommand};
-use common::{Domain, Method, ProfileKind};
+use common::{Domain, Method, ProfileKind, out, outln};
 
 #[derive(Parser)]
 #[command(
@@ -84,20 +84,7 @@ enum Command {
     },
 }
 
-/// Output into a closed pipe (`master status | head`) ends the process
-/// quietly, as for other command-line tools, instead of a panic: Rust
-/// ignores SIGPIPE by default, which turns the write into an error.
-fn restore_sigpipe() {
-    #[cfg(unix)]
-    // SAFETY: setting a signal's disposition to the default before any
-    // other thread exists has no memory-safety preconditions.
-    unsafe {
-        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
-    }
-}
-
 fn main() -> ExitCode {
-    restore_sigpipe();
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
         Err(e) if !e.use_stderr() => {
@@ -111,6 +98,8 @@ fn main() -> ExitCode {
     };
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
+        // Output into a closed pipe (`| head`) ends the command quietly.
+        Err(e) if common::stdout::is_broken_pipe(e.as_ref()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
             ExitCode::FAILURE
@@ -142,10 +131,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             trajectory,
         } => {
             let e = worker::eval::eval_file(&genome, domain, method, profile, trajectory)?;
-            println!(
+            outln!(
                 "{}",
                 serde_json::to_string(&e).context("serialising the evaluation")?
-            );
+            )?;
         }
         Command::Connect {
             url,
@@ -205,7 +194,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 worker::connect::run(opts, rx).await
             })?;
         }
-        Command::Fingerprint => println!("{}", common::fingerprint::fingerprint()),
+        Command::Fingerprint => outln!("{}", common::fingerprint::fingerprint())?,
         Command::Bench {
             domain,
             method,
@@ -230,13 +219,13 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 for &m in &methods {
                     let row = worker::bench::bench(d, m, profile, genomes, seed);
                     if json {
-                        println!("{}", serde_json::to_string(&row)?);
+                        outln!("{}", serde_json::to_string(&row)?)?;
                     }
                     rows.push(row);
                 }
             }
             if !json {
-                print!("{}", worker::bench::table(&rows));
+                out!("{}", worker::bench::table(&rows))?;
             }
         }
     }
