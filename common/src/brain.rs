@@ -1,4 +1,4 @@
-//! A substrate brain: flat arrays, links in summation order, two synchronous passes per step.
+//! A substrate brain: a dense weight matrix in summation order, two synchronous passes per step.
 //!
 //! `spec/evolution.md` section 2: every non-input neuron (hidden, the three
 //! outputs, the optional preference neuron) computes
@@ -6,29 +6,59 @@
 //! links in the order rangefinders, signal or pie slices, hidden neurons;
 //! each step runs two synchronous passes (each pass reads the previous
 //! pass's values); neuron values persist across steps and are cleared at
-//! the start of each environment. Only inputs and hidden neurons are link
-//! sources, so the state is `[inputs | hidden]` and outputs are written
-//! apart. Activation allocates nothing.
+//! the start of each environment. Activation allocates nothing.
+//!
+//! The links are kept as a dense matrix, one row per source and one column
+//! per target, 0 where a target has no link from that source. Running over
+//! the rows in source order updates every target's sum in its own summation
+//! order, so the columns are independent lanes (SIMD) and the bits are those
+//! of the link-by-link sum. Four rewrites keep every bit and skip work
+//! (measured in `docs/performance.md`):
+//!
+//! - an absent link adds `v * 0 = ±0`, which leaves any sum unchanged (a sum
+//!   that starts at +0 is never -0); so does a source whose value is 0, so
+//!   its row is skipped;
+//! - the inputs come first in every target's order and do not change between
+//!   the passes, so their partial sums are computed once per step and each
+//!   pass continues from them;
+//! - outputs and the preference neuron are not link sources, so only the last
+//!   pass's values of them are ever read: the first pass computes the hidden
+//!   neurons only;
+//! - see [`Scalar::sigmoid`] for the saturated sigmoid.
+//!
+//! [`Scalar::sigmoid`]: crate::profile::Scalar::sigmoid
 
 use crate::profile::Scalar;
 
 /// Substrate passes per step (`spec/evolution.md` section 2).
 pub const PASSES_PER_STEP: usize = 2;
+/// SIMD lanes the target columns are grouped in.
+const LANES: usize = 4;
+/// Most targets of any substrate: 10 hidden, 3 outputs and the preference
+/// neuron (`spec/evolution.md` section 2 table), rounded up to [`LANES`].
+pub const MAX_TARGETS: usize = 16;
+/// Most hidden neurons of any substrate (`spec/evolution.md` section 2 table).
+pub const MAX_HIDDEN: usize = 10;
 
 /// One decoded brain.
 #[derive(Debug, Clone)]
 pub struct Brain<N> {
     n_in: usize,
     n_hidden: usize,
-    /// Per target (hidden, then outputs, then preference): bias.
-    bias: Vec<N>,
-    /// CSR offsets into `src`/`w`, one more than the targets.
+    n_targets: usize,
+    /// Columns the last pass needs: the targets rounded up to [`LANES`].
+    cols: usize,
+    /// Columns the first pass needs: the hidden targets rounded up to [`LANES`].
+    hidden_cols: usize,
+    /// Per target (hidden, then outputs, then preference): bias; 0 past the targets.
+    bias: [N; MAX_TARGETS],
+    /// One row of weights per source, `[inputs | hidden]`; 0 for no link.
+    dense: Vec<[N; MAX_TARGETS]>,
+    /// The links as built, for inspection: CSR offsets into `src`/`w`.
     offsets: Vec<u32>,
     src: Vec<u16>,
     w: Vec<N>,
-    /// `[inputs | hidden]`.
-    state: Vec<N>,
-    next_hidden: Vec<N>,
+    hidden: [N; MAX_HIDDEN],
     /// left, forward, right, preference.
     out: [N; 4],
 }
@@ -37,39 +67,59 @@ pub struct Brain<N> {
 #[derive(Debug)]
 pub struct BrainBuilder<N> {
     brain: Brain<N>,
-    targets: usize,
+}
+
+/// `n` rounded up to a multiple of [`LANES`].
+fn lanes(n: usize) -> usize {
+    n.div_ceil(LANES) * LANES
 }
 
 impl<N: Scalar> BrainBuilder<N> {
     /// A builder for `n_in` inputs, `n_hidden` hidden neurons, 3 outputs and
     /// an optional preference neuron.
+    ///
+    /// # Panics
+    /// Past [`MAX_HIDDEN`] hidden neurons or [`MAX_TARGETS`] targets (the
+    /// substrates are fixed by the spec).
     pub fn new(n_in: usize, n_hidden: usize, preference: bool) -> Self {
-        let targets = n_hidden + 3 + usize::from(preference);
+        let n_targets = n_hidden + 3 + usize::from(preference);
+        assert!(n_hidden <= MAX_HIDDEN && n_targets <= MAX_TARGETS);
         BrainBuilder {
             brain: Brain {
                 n_in,
                 n_hidden,
-                bias: Vec::with_capacity(targets),
+                n_targets,
+                cols: lanes(n_targets),
+                hidden_cols: lanes(n_hidden),
+                bias: [N::ZERO; MAX_TARGETS],
+                dense: vec![[N::ZERO; MAX_TARGETS]; n_in + n_hidden],
                 offsets: vec![0],
                 src: Vec::new(),
                 w: Vec::new(),
-                state: vec![N::ZERO; n_in + n_hidden],
-                next_hidden: vec![N::ZERO; n_hidden],
+                hidden: [N::ZERO; MAX_HIDDEN],
                 out: [N::ZERO; 4],
             },
-            targets,
         }
     }
 
-    /// Adds the next target with its bias and links `(source, weight)`;
-    /// sources index `[inputs | hidden]`.
+    /// Adds the next target with its bias and links `(source, weight)` in
+    /// ascending source order; sources index `[inputs | hidden]`.
+    ///
+    /// # Panics
+    /// On a source out of range or out of order, or past the last target.
     pub fn target(&mut self, bias: N, links: impl IntoIterator<Item = (usize, N)>) {
         let b = &mut self.brain;
-        b.bias.push(bias);
+        let t = b.offsets.len() - 1;
+        assert!(t < b.n_targets, "more targets than the substrate has");
+        b.bias[t] = bias;
+        let mut last = None;
         for (s, w) in links {
-            debug_assert!(s < b.n_in + b.n_hidden);
+            assert!(s < b.n_in + b.n_hidden, "link source out of range");
+            assert!(last < Some(s), "links must come in summation order");
+            last = Some(s);
             b.src.push(s as u16);
             b.w.push(w);
+            b.dense[s][t] = w;
         }
         b.offsets.push(b.src.len() as u32);
     }
@@ -77,41 +127,77 @@ impl<N: Scalar> BrainBuilder<N> {
     /// The finished brain.
     pub fn finish(self) -> Brain<N> {
         assert_eq!(
-            self.brain.bias.len(),
-            self.targets,
+            self.brain.offsets.len() - 1,
+            self.brain.n_targets,
             "every target needs its links"
         );
         self.brain
     }
 }
 
+/// `acc[..C] += v * row[..C]` for each source value `v` and its row, in
+/// source order, skipping sources that are 0; each lane keeps its own order.
+#[inline(always)]
+fn add_rows_n<N: Scalar, const C: usize>(
+    acc: &mut [N; MAX_TARGETS],
+    values: &[N],
+    rows: &[[N; MAX_TARGETS]],
+) {
+    for (&v, row) in values.iter().zip(rows) {
+        if v != N::ZERO {
+            for t in 0..C {
+                acc[t] = acc[t] + v * row[t];
+            }
+        }
+    }
+}
+
+/// [`add_rows_n`] over the first `cols` columns (a multiple of [`LANES`]),
+/// with the column count a constant inside, so the loop is unrolled.
+#[inline(always)]
+fn add_rows<N: Scalar>(
+    acc: &mut [N; MAX_TARGETS],
+    values: &[N],
+    rows: &[[N; MAX_TARGETS]],
+    cols: usize,
+) {
+    match cols {
+        0 => {}
+        4 => add_rows_n::<N, 4>(acc, values, rows),
+        8 => add_rows_n::<N, 8>(acc, values, rows),
+        12 => add_rows_n::<N, 12>(acc, values, rows),
+        _ => add_rows_n::<N, MAX_TARGETS>(acc, values, rows),
+    }
+}
+
 impl<N: Scalar> Brain<N> {
     /// Clears every neuron value (start of an environment).
     pub fn reset(&mut self) {
-        self.state.fill(N::ZERO);
+        self.hidden = [N::ZERO; MAX_HIDDEN];
         self.out = [N::ZERO; 4];
     }
 
     /// Sets the inputs and runs the two synchronous passes of one step.
     #[inline]
     pub fn activate(&mut self, inputs: &[N]) {
-        let n_in = self.n_in;
-        self.state[..n_in].copy_from_slice(&inputs[..n_in]);
-        for _ in 0..PASSES_PER_STEP {
-            for t in 0..self.bias.len() {
-                let (a, b) = (self.offsets[t] as usize, self.offsets[t + 1] as usize);
-                let mut acc = N::ZERO;
-                for (&s, &w) in self.src[a..b].iter().zip(&self.w[a..b]) {
-                    acc = acc + self.state[s as usize] * w;
-                }
-                let v = (acc + self.bias[t]).sigmoid();
-                if t < self.n_hidden {
-                    self.next_hidden[t] = v;
-                } else {
-                    self.out[t - self.n_hidden] = v;
+        let (n_in, n_hidden) = (self.n_in, self.n_hidden);
+        let (input_rows, hidden_rows) = self.dense.split_at(n_in);
+        // The inputs' partial sums, shared by both passes.
+        let mut prefix = [N::ZERO; MAX_TARGETS];
+        add_rows(&mut prefix, &inputs[..n_in], input_rows, self.cols);
+        for pass in 0..PASSES_PER_STEP {
+            let last = pass + 1 == PASSES_PER_STEP;
+            let cols = if last { self.cols } else { self.hidden_cols };
+            let mut acc = prefix;
+            add_rows(&mut acc, &self.hidden[..n_hidden], hidden_rows, cols);
+            for t in 0..n_hidden {
+                self.hidden[t] = (acc[t] + self.bias[t]).sigmoid();
+            }
+            if last {
+                for t in n_hidden..self.n_targets {
+                    self.out[t - n_hidden] = (acc[t] + self.bias[t]).sigmoid();
                 }
             }
-            self.state[n_in..].copy_from_slice(&self.next_hidden);
         }
     }
 
@@ -155,6 +241,7 @@ impl<N: Scalar> Brain<N> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::rng::RunRng;
 
     fn sig(x: f64) -> f64 {
         1.0 / (1.0 + (-4.9 * x).exp())
@@ -184,5 +271,107 @@ mod tests {
         brain.reset();
         brain.activate(&[0.5]);
         assert_eq!(brain.actions()[0], sig(h1 * 1.5));
+    }
+
+    /// The spec's activation written out link by link: the reference the
+    /// dense brain must match bit for bit.
+    struct Reference<N> {
+        n_in: usize,
+        n_hidden: usize,
+        targets: Vec<(N, Vec<(usize, N)>)>,
+        state: Vec<N>,
+        out: Vec<N>,
+    }
+
+    impl<N: Scalar> Reference<N> {
+        fn activate(&mut self, inputs: &[N]) {
+            self.state[..self.n_in].copy_from_slice(inputs);
+            for _ in 0..PASSES_PER_STEP {
+                let mut next = self.state.clone();
+                for (t, (bias, links)) in self.targets.iter().enumerate() {
+                    let mut acc = N::ZERO;
+                    for &(s, w) in links {
+                        acc = acc + self.state[s] * w;
+                    }
+                    let v = (acc + *bias).sigmoid();
+                    if t < self.n_hidden {
+                        next[self.n_in + t] = v;
+                    } else {
+                        self.out[t - self.n_hidden] = v;
+                    }
+                }
+                self.state = next;
+            }
+        }
+    }
+
+    /// Random brains of every substrate shape, with links dropped at random,
+    /// inputs that are often 0, and weights big enough to saturate.
+    fn dense_matches_reference<N: Scalar>() {
+        let mut rng = RunRng::new(11);
+        for case in 0..400 {
+            let (n_in, n_hidden) = [(6, 9), (7, 9), (9, 10), (1, 1), (3, 0)][case % 5];
+            let pref = case % 3 == 0;
+            let n_targets = n_hidden + 3 + usize::from(pref);
+            let density = rng.uniform();
+            let scale = [1.0, 3.0, 12.0][case % 3];
+            let mut targets = Vec::new();
+            let mut b = BrainBuilder::<N>::new(n_in, n_hidden, pref);
+            for t in 0..n_targets {
+                let first = if t >= n_hidden && t < n_hidden + 3 { n_in } else { 0 };
+                let mut links: Vec<(usize, N)> = Vec::new();
+                for s in first..n_in + n_hidden {
+                    if rng.uniform() < density {
+                        links.push((s, N::from_f64((rng.uniform() * 2.0 - 1.0) * scale)));
+                    }
+                }
+                let bias = N::from_f64((rng.uniform() * 2.0 - 1.0) * 3.0);
+                b.target(bias, links.iter().copied());
+                targets.push((bias, links));
+            }
+            let mut dense = b.finish();
+            let mut reference = Reference {
+                n_in,
+                n_hidden,
+                targets,
+                state: vec![N::ZERO; n_in + n_hidden],
+                out: vec![N::ZERO; 4],
+            };
+            for _ in 0..30 {
+                let inputs: Vec<N> = (0..n_in)
+                    .map(|_| match rng.below(3) {
+                        0 => N::ZERO,
+                        1 => N::ONE,
+                        _ => N::from_f64(rng.uniform()),
+                    })
+                    .collect();
+                dense.activate(&inputs);
+                reference.activate(&inputs);
+                for k in 0..4 {
+                    let r = if k < 3 || pref { reference.out[k] } else { N::ZERO };
+                    assert_eq!(
+                        dense.value(k).to_f64().to_bits(),
+                        r.to_f64().to_bits(),
+                        "case {case} output {k}"
+                    );
+                }
+                for h in 0..n_hidden {
+                    assert_eq!(
+                        dense.hidden[h].to_f64().to_bits(),
+                        reference.state[n_in + h].to_f64().to_bits()
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_dense_brain_matches_the_link_by_link_sum_in_f64() {
+        dense_matches_reference::<f64>();
+    }
+
+    #[test]
+    fn the_dense_brain_matches_the_link_by_link_sum_in_f32() {
+        dense_matches_reference::<f32>();
     }
 }

@@ -39,6 +39,17 @@ pub fn cos(x: f64) -> f64 {
     x.cos()
 }
 
+/// (sin x, cos x) with the bits of [`sin`] and [`cos`]: CORE-MATH's sincos
+/// shares the argument reduction (both results correctly rounded, so equal
+/// to the separate calls); glibc's are the separate calls.
+#[inline(always)]
+pub fn sin_cos(x: f64) -> (f64, f64) {
+    #[cfg(feature = "core-math")]
+    return core_math::sincos(x);
+    #[cfg(not(feature = "core-math"))]
+    (x.sin(), x.cos())
+}
+
 /// atan(x), as the platform's libm computes it.
 #[inline(always)]
 pub fn atan(x: f64) -> f64 {
@@ -55,6 +66,21 @@ pub fn atan2(y: f64, x: f64) -> f64 {
     return core_math::atan2(y, x);
     #[cfg(not(feature = "core-math"))]
     y.atan2(x)
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn sin_cos_has_the_bits_of_sin_and_cos() {
+        let mut rng = crate::rng::RunRng::new(3);
+        for i in 0..200_000 {
+            // Headings and heading-plus-angle sums, with a few large arguments.
+            let x = (rng.uniform() * 2.0 - 1.0) * if i % 100 == 0 { 1e6 } else { 8.0 };
+            let (s, c) = super::sin_cos(x);
+            assert_eq!(s.to_bits(), super::sin(x).to_bits(), "sin {x}");
+            assert_eq!(c.to_bits(), super::cos(x).to_bits(), "cos {x}");
+        }
+    }
 }
 
 /// The name of the implementation in use.

@@ -274,11 +274,11 @@ fn hand_computed_rangefinder_and_pie_slice_at_a_known_pose() {
     // The middle rangefinder (angle 0) hits the wall (421,166)-(419,341) at
     // x = 421 - 2 * (317 - 166) / 175.
     let robot = MazeRobot::new::<Corrected>(dual_task::DT);
-    let body = Body::at((380.0, 317.0), 0.0);
+    let mut body = Body::at((380.0, 317.0), 0.0);
     let mut inputs = [0.0f64; 9];
     robot.sense::<Corrected>(
-        &body,
-        &dual_task::HALLWAY,
+        &mut body,
+        &maze_robot::grid(&dual_task::HALLWAY),
         dual_task::HALLWAY_GOAL,
         &mut inputs,
     );
@@ -294,9 +294,9 @@ fn hand_computed_rangefinder_and_pie_slice_at_a_known_pose() {
     // Patrol robot at the centre of the plus maze facing north: the two
     // middle rangefinders see 16.66 (no wall within range), so read 1.
     let robot = PatrolRobot::new::<Corrected>();
-    let body = Body::at(CENTRE, -std::f64::consts::FRAC_PI_2);
+    let mut body = Body::at(CENTRE, -std::f64::consts::FRAC_PI_2);
     let mut inputs = [0.0f64; 6];
-    robot.sense(&body, &mut inputs);
+    robot.sense(&mut body, &mut inputs);
     assert_eq!(inputs[2], 1.0);
     assert_eq!(inputs[3], 1.0);
     // The leftmost ray (1.3398 rad off north, towards the west) meets the

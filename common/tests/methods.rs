@@ -5,7 +5,7 @@
 
 use common::domain::Agent;
 use common::domain::geometry::wrap;
-use common::domain::maze_robot::MazeRobot;
+use common::domain::maze_robot::{self, MazeRobot};
 use common::domain::{Body, dual_task};
 use common::evaluate::{build_minds, evaluate};
 use common::genome::{Genome, GenomeLimits, Link};
@@ -265,10 +265,10 @@ fn first_step_recomputed_independently() {
 
     let mut minds = build_minds::<Corrected>(&g, Domain::DualTask, Method::OneModule);
     let robot = MazeRobot::new::<Corrected>(dual_task::DT);
-    let body = Body::at(p, 0.0);
+    let mut body = Body::at(p, 0.0);
     robot.sense::<Corrected>(
-        &body,
-        &dual_task::HALLWAY,
+        &mut body,
+        &maze_robot::grid(&dual_task::HALLWAY),
         dual_task::HALLWAY_GOAL,
         minds[0].inputs_mut(),
     );

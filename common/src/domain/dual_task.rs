@@ -4,8 +4,10 @@
 //! the whole brain state cleared between them; collisions never end an
 //! environment. MT and SPG use brain 0 in the hallway and brain 1 in foraging.
 
-use super::geometry::{Point, Wall, episode_steps, euclid};
-use super::maze_robot::{INITIAL_HEADING, MazeRobot, RADIUS};
+use std::sync::OnceLock;
+
+use super::geometry::{Point, Wall, WallGrid, episode_steps, euclid};
+use super::maze_robot::{self, INITIAL_HEADING, MazeRobot, RADIUS};
 use super::{Agent, Body, EnvOutcome, Recorder};
 use crate::profile::Profile;
 
@@ -47,6 +49,18 @@ pub const FOOD_DISTANCE: f64 = 20.0;
 /// Dmax of the foraging score (section 3a).
 pub const FORAGING_DMAX: f64 = 593.2461547851562;
 
+/// The hallway's walls, culled per cell.
+fn hallway_walls() -> &'static WallGrid {
+    static GRID: OnceLock<WallGrid> = OnceLock::new();
+    GRID.get_or_init(|| maze_robot::grid(&HALLWAY))
+}
+
+/// The foraging arena: no walls.
+fn no_walls() -> &'static WallGrid {
+    static GRID: OnceLock<WallGrid> = OnceLock::new();
+    GRID.get_or_init(|| maze_robot::grid(&[]))
+}
+
 /// Runs both environments: the hallway, then foraging.
 pub fn run<P: Profile, A: Agent<P::Net>>(agents: &mut [A], record: bool) -> Vec<EnvOutcome> {
     let robot = MazeRobot::new::<P>(DT);
@@ -73,11 +87,11 @@ fn hallway<P: Profile, A: Agent<P::Net>>(
             _ => HALLWAY_GOAL,
         };
         // 1. sense, 2. think, 3. act
-        robot.sense::<P>(&body, &HALLWAY, target, agent.inputs_mut());
+        robot.sense::<P>(&mut body, hallway_walls(), target, agent.inputs_mut());
         let acting = agent.think(0, &body);
         robot.act::<P>(&mut body, agent.actions(acting));
         // 4, 5. move and collide
-        body.advance(robot.dt_move, &HALLWAY, RADIUS);
+        body.advance(robot.dt_move, hallway_walls(), RADIUS);
         recorder.record(std::slice::from_ref(&body), &[acting]);
         // 6. fitness
         if euclid(body.pos(), HALLWAY_GOAL) < GOAL_DISTANCE {
@@ -119,11 +133,11 @@ fn foraging<P: Profile, A: Agent<P::Net>>(
             1
         };
         // 1. sense, 2. think, 3. act
-        robot.sense::<P>(&body, &[], target, agent.inputs_mut());
+        robot.sense::<P>(&mut body, no_walls(), target, agent.inputs_mut());
         let acting = agent.think(task_brain, &body);
         robot.act::<P>(&mut body, agent.actions(acting));
         // 4, 5. move (no walls)
-        body.advance(robot.dt_move, &[], RADIUS);
+        body.advance(robot.dt_move, no_walls(), RADIUS);
         recorder.record(std::slice::from_ref(&body), &[acting]);
         // 6. fitness: at most one item per step
         if P::within(euclid(body.pos(), next), FOOD_DISTANCE) {

@@ -107,6 +107,118 @@ pub fn collides(walls: &[Wall], p: Point, radius: f64) -> bool {
     walls.iter().any(|w| touches(w, p, radius))
 }
 
+/// A ray or disc test cannot be decided by a wall farther than its reach
+/// plus this margin: rounding moves a computed hit point by ~1e-13, far less.
+pub const CULL_MARGIN: f64 = 1.0;
+
+/// The distance from `p` to the segment `w` (for culling only: a bound, not
+/// an exact quantity of the simulation).
+fn segment_distance(w: &Wall, p: Point) -> f64 {
+    let (ex, ey) = (w.b.0 - w.a.0, w.b.1 - w.a.1);
+    let len2 = ex * ex + ey * ey;
+    let u = if len2 > 0.0 {
+        (((p.0 - w.a.0) * ex + (p.1 - w.a.1) * ey) / len2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    euclid(p, (w.a.0 + u * ex, w.a.1 + u * ey))
+}
+
+/// Wall culling: a grid over the arena whose cells list, in the walls'
+/// order, only the walls that a ray of length `reach` or a disc of radius at
+/// most `reach` from a point in the cell can touch.
+///
+/// Exact: [`ray_reading`] takes the minimum of the hits closer than the
+/// range, and [`collides`] asks whether any wall touches, so a wall that no
+/// ray or disc can reach changes neither result, and the order of the rest
+/// does not matter (the cells keep it anyway). Outside the grid every wall
+/// is tested.
+#[derive(Debug, Clone)]
+pub struct WallGrid {
+    all: Vec<Wall>,
+    origin: Point,
+    cell: f64,
+    nx: usize,
+    ny: usize,
+    /// CSR offsets into `near`, one more than the cells, row by row.
+    offsets: Vec<u32>,
+    near: Vec<Wall>,
+}
+
+impl WallGrid {
+    /// The grid of `walls` for tests out to `reach`, with square cells of side `cell`.
+    pub fn new(walls: &[Wall], reach: f64, cell: f64) -> WallGrid {
+        let (mut lo, mut hi) = ((f64::INFINITY, f64::INFINITY), (f64::NEG_INFINITY, f64::NEG_INFINITY));
+        for w in walls {
+            for q in [w.a, w.b] {
+                lo = (lo.0.min(q.0), lo.1.min(q.1));
+                hi = (hi.0.max(q.0), hi.1.max(q.1));
+            }
+        }
+        if walls.is_empty() {
+            return WallGrid {
+                all: Vec::new(),
+                origin: (0.0, 0.0),
+                cell,
+                nx: 0,
+                ny: 0,
+                offsets: vec![0],
+                near: Vec::new(),
+            };
+        }
+        // Past the walls' box by the reach, every cell would list nothing
+        // new: points farther out fall back to every wall.
+        let origin = (lo.0 - reach, lo.1 - reach);
+        let nx = ((hi.0 + reach - origin.0) / cell).ceil() as usize + 1;
+        let ny = ((hi.1 + reach - origin.1) / cell).ceil() as usize + 1;
+        let half_diagonal = cell * std::f64::consts::SQRT_2 / 2.0;
+        let mut offsets = vec![0u32];
+        let mut near = Vec::new();
+        for j in 0..ny {
+            for i in 0..nx {
+                let c = (
+                    origin.0 + (i as f64 + 0.5) * cell,
+                    origin.1 + (j as f64 + 0.5) * cell,
+                );
+                near.extend(
+                    walls
+                        .iter()
+                        .filter(|w| segment_distance(w, c) <= reach + half_diagonal + CULL_MARGIN),
+                );
+                offsets.push(near.len() as u32);
+            }
+        }
+        WallGrid {
+            all: walls.to_vec(),
+            origin,
+            cell,
+            nx,
+            ny,
+            offsets,
+            near,
+        }
+    }
+
+    /// The walls a test from `p` must look at.
+    #[inline(always)]
+    pub fn near(&self, p: Point) -> &[Wall] {
+        let fx = (p.0 - self.origin.0) / self.cell;
+        let fy = (p.1 - self.origin.1) / self.cell;
+        // Also false for NaN.
+        if fx >= 0.0 && fy >= 0.0 && fx < self.nx as f64 && fy < self.ny as f64 {
+            let k = fy as usize * self.nx + fx as usize;
+            &self.near[self.offsets[k] as usize..self.offsets[k + 1] as usize]
+        } else {
+            &self.all
+        }
+    }
+
+    /// Every wall, in order.
+    pub fn walls(&self) -> &[Wall] {
+        &self.all
+    }
+}
+
 /// Steps of an episode of duration `t` at step `dt`: run while elapsed < t,
 /// elapsed += dt after each step, counted in f64 (section 1).
 pub fn episode_steps(t: f64, dt: f64) -> u32 {
@@ -198,6 +310,60 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// The culled walls give the same bits as every wall, for rays and
+    /// discs from points all over (and outside) each domain's arena.
+    #[test]
+    fn culling_changes_no_reading_and_no_collision() {
+        use crate::domain::{dual_task, maze_robot, patrol, two_rooms};
+        let cases: [(&[Wall], f64, f64); 3] = [
+            (&patrol::PLUS_MAZE, patrol::RANGE, patrol::RADIUS),
+            (&dual_task::HALLWAY, maze_robot::RANGE, maze_robot::RADIUS),
+            (&two_rooms::WALLS, maze_robot::RANGE, maze_robot::RADIUS),
+        ];
+        let mut rng = crate::rng::RunRng::new(5);
+        for (walls, range, radius) in cases {
+            let grid = WallGrid::new(walls, range, 8.0);
+            let (mut lo, mut hi) = ((f64::MAX, f64::MAX), (f64::MIN, f64::MIN));
+            for w in walls {
+                lo = (lo.0.min(w.a.0.min(w.b.0)), lo.1.min(w.a.1.min(w.b.1)));
+                hi = (hi.0.max(w.a.0.max(w.b.0)), hi.1.max(w.a.1.max(w.b.1)));
+            }
+            let mut culled = 0usize;
+            for k in 0..40_000 {
+                let p = if k % 2 == 0 {
+                    (
+                        lo.0 - 80.0 + rng.uniform() * (hi.0 - lo.0 + 160.0),
+                        lo.1 - 80.0 + rng.uniform() * (hi.1 - lo.1 + 160.0),
+                    )
+                } else {
+                    // Near a wall, where rays hit and discs touch.
+                    let w = walls[rng.below(walls.len())];
+                    let u = rng.uniform();
+                    let (dx, dy) = (rng.uniform() * 2.0 - 1.0, rng.uniform() * 2.0 - 1.0);
+                    (
+                        w.a.0 + u * (w.b.0 - w.a.0) + dx * range * 1.2,
+                        w.a.1 + u * (w.b.1 - w.a.1) + dy * range * 1.2,
+                    )
+                };
+                let near = grid.near(p);
+                culled += walls.len() - near.len();
+                let t = rng.uniform() * std::f64::consts::TAU;
+                let q = (p.0 + t.cos() * range, p.1 + t.sin() * range);
+                assert_eq!(
+                    ray_reading(near, p, q, range).to_bits(),
+                    ray_reading(walls, p, q, range).to_bits(),
+                    "p={p:?} t={t}"
+                );
+                assert_eq!(collides(near, p, radius), collides(walls, p, radius));
+            }
+            assert!(culled > 0, "the grid culls nothing");
+        }
+        assert_eq!(WallGrid::new(&[], 10.0, 8.0).near((1.0, 2.0)), &[]);
+        let grid = WallGrid::new(&patrol::PLUS_MAZE, patrol::RANGE, 8.0);
+        assert_eq!(grid.near((f64::NAN, 3.0)), &patrol::PLUS_MAZE);
+        assert_eq!(grid.near((1e9, 3.0)), &patrol::PLUS_MAZE);
     }
 
     #[test]

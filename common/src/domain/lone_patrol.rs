@@ -5,7 +5,7 @@
 //! pays. MT and SPG switch brains per leg (W -> 1, E -> 2, N -> 1).
 
 use super::geometry::{Point, episode_steps, euclid, manhattan};
-use super::patrol::{DT, EAST, HOME, NORTH, PLUS_MAZE, PatrolRobot, RADIUS, RANGEFINDERS, WEST};
+use super::patrol::{DT, EAST, HOME, NORTH, PatrolRobot, RADIUS, RANGEFINDERS, WEST, plus_maze};
 use super::{Agent, Body, EnvOutcome, Recorder};
 
 /// Episode duration in seconds: 2425 steps at dt 0.033 (section 1).
@@ -41,14 +41,14 @@ pub fn run<P: crate::profile::Profile, A: Agent<P::Net>>(
 
     for _ in 1..=steps {
         // 1. sense
-        robot.sense(&body, agent.inputs_mut());
+        robot.sense(&mut body, agent.inputs_mut());
         // 2. think
         let acting = agent.think(task_brain, &body);
         // 3. act
         let outputs = agent.actions(acting);
         robot.act::<P>(&mut body, outputs, &agent.inputs()[..RANGEFINDERS]);
         // 4, 5. move and collide
-        body.advance(robot.dt_move, &PLUS_MAZE, RADIUS);
+        body.advance(robot.dt_move, plus_maze(), RADIUS);
         recorder.record(std::slice::from_ref(&body), &[acting]);
         // 6. fitness: first the increment ...
         for (t, &target) in TARGETS.iter().enumerate() {

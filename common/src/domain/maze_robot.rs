@@ -4,9 +4,8 @@
 //! rangefinders, four binary pie slices towards a goal, and continuous
 //! speed and turn outputs (no reflex).
 
-use super::geometry::{Point, Wall, ray_reading};
+use super::geometry::{Point, WallGrid, ray_reading};
 use super::{Body, range_input};
-use crate::math;
 use crate::profile::{Profile, Scalar};
 
 /// Robot radius (section 3).
@@ -29,6 +28,14 @@ pub const RANGEFINDERS: usize = 5;
 pub const PIE_SLICES: usize = 4;
 /// Substrate inputs: rangefinders then pie slices.
 pub const INPUTS: usize = RANGEFINDERS + PIE_SLICES;
+
+/// Side of the maze domains' culling cells (a tuning choice, not the spec's).
+pub const GRID_CELL: f64 = 16.0;
+
+/// The culling grid of a maze robot's walls.
+pub fn grid(walls: &[super::geometry::Wall]) -> WallGrid {
+    WallGrid::new(walls, RANGE, GRID_CELL)
+}
 
 /// The maze robot's constants under a profile and time step.
 #[derive(Debug, Clone)]
@@ -56,17 +63,21 @@ impl MazeRobot {
     #[inline]
     pub fn sense<P: Profile>(
         &self,
-        body: &Body,
-        walls: &[Wall],
+        body: &mut Body,
+        grid: &WallGrid,
         goal: Point,
         inputs: &mut [P::Net],
     ) {
         let p = body.pos();
-        for (i, &a) in self.angles.iter().enumerate() {
-            let t = body.h + a;
-            let q = (p.0 + math::cos(t) * RANGE, p.1 + math::sin(t) * RANGE);
-            let d = ray_reading(walls, p, q, RANGE);
-            inputs[i] = range_input(d, RADIUS, RANGE_SCALE);
+        let walls = grid.near(p);
+        if walls.is_empty() {
+            // No wall in reach: every ray reads its range, whatever its end.
+            inputs[..RANGEFINDERS].fill(range_input(RANGE, RADIUS, RANGE_SCALE));
+        } else {
+            for (i, &(dx, dy)) in body.ray_offsets(&self.angles, RANGE).iter().enumerate() {
+                let d = ray_reading(walls, p, (p.0 + dx, p.1 + dy), RANGE);
+                inputs[i] = range_input(d, RADIUS, RANGE_SCALE);
+            }
         }
         let on = P::pie_slice(goal, p, body.h);
         for k in 0..PIE_SLICES {

@@ -16,7 +16,7 @@ pub mod two_rooms;
 use crate::brain::Brain;
 use crate::names::Arbitration;
 use crate::profile::Scalar;
-use geometry::{Point, Wall, collides, wrap};
+use geometry::{Point, WallGrid, collides, wrap};
 
 /// Rangefinder readings at or below this (after scaling) read 0, and the
 /// reflex treats them as close (`spec/domains.md` section 2).
@@ -37,8 +37,26 @@ pub fn range_input<N: Scalar>(d: f64, radius: f64, scale: f64) -> N {
     s
 }
 
+/// Most rangefinders of any robot (the patrol robot's six, `spec/domains.md` section 2).
+pub const MAX_RANGEFINDERS: usize = 6;
+
+/// The last sines and cosines a body computed, by the heading's bits: the
+/// same heading gives the same bits, so a robot that does not turn (going
+/// forward, halted) skips every transcendental of sensing and moving.
+#[derive(Debug, Clone, Copy)]
+struct TrigMemo {
+    /// Heading bits of `move_cs`, when valid.
+    move_key: Option<u64>,
+    /// (cos h, sin h) of the move.
+    move_cs: (f64, f64),
+    /// Heading bits of `rays`, when valid.
+    ray_key: Option<u64>,
+    /// Per rangefinder (cos(h + a) * range, sin(h + a) * range).
+    rays: [(f64, f64); MAX_RANGEFINDERS],
+}
+
 /// A robot's body: pose, speed and collision count.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy)]
 pub struct Body {
     /// Position x.
     pub x: f64,
@@ -50,6 +68,14 @@ pub struct Body {
     pub v: f64,
     /// Collisions so far.
     pub collisions: u32,
+    memo: TrigMemo,
+}
+
+/// Bodies are equal when their poses, speeds and collisions are (the memo is a cache).
+impl PartialEq for Body {
+    fn eq(&self, o: &Body) -> bool {
+        (self.x, self.y, self.h, self.v, self.collisions) == (o.x, o.y, o.h, o.v, o.collisions)
+    }
 }
 
 impl Body {
@@ -61,6 +87,12 @@ impl Body {
             h,
             v: 0.0,
             collisions: 0,
+            memo: TrigMemo {
+                move_key: None,
+                move_cs: (0.0, 0.0),
+                ray_key: None,
+                rays: [(0.0, 0.0); MAX_RANGEFINDERS],
+            },
         }
     }
 
@@ -70,16 +102,40 @@ impl Body {
         (self.x, self.y)
     }
 
+    /// The offsets from the position to the rays' far ends,
+    /// `(cos(h + a) * range, sin(h + a) * range)` per angle a (at most
+    /// [`MAX_RANGEFINDERS`]); `angles` and `range` must be the same on every
+    /// call for one body (they are the robot's constants).
+    #[inline]
+    pub fn ray_offsets(&mut self, angles: &[f64], range: f64) -> &[(f64, f64)] {
+        let key = self.h.to_bits();
+        if self.memo.ray_key != Some(key) {
+            for (o, &a) in self.memo.rays.iter_mut().zip(angles) {
+                let (sin, cos) = crate::math::sin_cos(self.h + a);
+                *o = (cos * range, sin * range);
+            }
+            self.memo.ray_key = Some(key);
+        }
+        &self.memo.rays[..angles.len()]
+    }
+
     /// Steps 4 and 5 of section 1: move with this step's v and turned h
     /// (`dt_move` = the profile's dt), wrap h, and undo the move on
     /// contact with a wall. Returns whether it collided.
     #[inline]
-    pub fn advance(&mut self, dt_move: f64, walls: &[Wall], radius: f64) -> bool {
+    pub fn advance(&mut self, dt_move: f64, walls: &WallGrid, radius: f64) -> bool {
         let (ox, oy) = (self.x, self.y);
-        self.x += (crate::math::cos(self.h) * self.v) * dt_move;
-        self.y += (crate::math::sin(self.h) * self.v) * dt_move;
+        let key = self.h.to_bits();
+        if self.memo.move_key != Some(key) {
+            let (sin, cos) = crate::math::sin_cos(self.h);
+            self.memo.move_cs = (cos, sin);
+            self.memo.move_key = Some(key);
+        }
+        let (c, s) = self.memo.move_cs;
+        self.x += (c * self.v) * dt_move;
+        self.y += (s * self.v) * dt_move;
         self.h = wrap(self.h);
-        if collides(walls, self.pos(), radius) {
+        if collides(walls.near(self.pos()), self.pos(), radius) {
             self.x = ox;
             self.y = oy;
             self.collisions += 1;

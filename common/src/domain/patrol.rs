@@ -4,9 +4,8 @@
 //! rangefinders, driven by a discrete choice of left, forward or right
 //! with a wall-avoiding reflex on forward.
 
-use super::geometry::{Point, Wall, ray_reading};
+use super::geometry::{Point, Wall, WallGrid, ray_reading};
 use super::{Body, range_input};
-use crate::math;
 use crate::profile::{PatrolChoice, Profile, Scalar};
 
 /// Robot radius (section 2).
@@ -54,6 +53,15 @@ pub const PLUS_MAZE: [Wall; 12] = [
     Wall::new(0.0, 78.74, 0.0, 108.2675),
 ];
 
+/// Side of the plus maze's culling cells (a tuning choice, not the spec's).
+const GRID_CELL: f64 = 8.0;
+
+/// The plus maze's walls, culled per cell for the rangefinders and the body.
+pub fn plus_maze() -> &'static WallGrid {
+    static GRID: std::sync::OnceLock<WallGrid> = std::sync::OnceLock::new();
+    GRID.get_or_init(|| WallGrid::new(&PLUS_MAZE, RANGE, GRID_CELL))
+}
+
 /// Rangefinders of the patrol robot.
 pub const RANGEFINDERS: usize = 6;
 
@@ -84,12 +92,16 @@ impl PatrolRobot {
 
     /// Step 1: the six scaled rangefinder inputs, written to `inputs[..6]`.
     #[inline]
-    pub fn sense<N: Scalar>(&self, body: &Body, inputs: &mut [N]) {
+    pub fn sense<N: Scalar>(&self, body: &mut Body, inputs: &mut [N]) {
         let p = body.pos();
-        for (i, &a) in self.angles.iter().enumerate() {
-            let t = body.h + a;
-            let q = (p.0 + math::cos(t) * RANGE, p.1 + math::sin(t) * RANGE);
-            let d = ray_reading(&PLUS_MAZE, p, q, RANGE);
+        let walls = plus_maze().near(p);
+        if walls.is_empty() {
+            // No wall in reach: every ray reads its range, whatever its end.
+            inputs[..RANGEFINDERS].fill(range_input(RANGE, RADIUS, RANGE_SCALE));
+            return;
+        }
+        for (i, &(dx, dy)) in body.ray_offsets(&self.angles, RANGE).iter().enumerate() {
+            let d = ray_reading(walls, p, (p.0 + dx, p.1 + dy), RANGE);
             inputs[i] = range_input(d, RADIUS, RANGE_SCALE);
         }
     }

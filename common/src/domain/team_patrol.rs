@@ -6,7 +6,7 @@
 //! signal sample on it rewards each robot's return towards home.
 
 use super::geometry::{Point, episode_steps, euclid, manhattan};
-use super::patrol::{DT, EAST, HOME, NORTH, PLUS_MAZE, PatrolRobot, RADIUS, RANGEFINDERS, WEST};
+use super::patrol::{DT, EAST, HOME, NORTH, PatrolRobot, RADIUS, RANGEFINDERS, WEST, plus_maze};
 use super::{Agent, Body, EnvOutcome, Recorder};
 use crate::names::Arbitration;
 use crate::profile::{Profile, Scalar};
@@ -84,7 +84,7 @@ pub fn run<P: Profile, A: Agent<P::Net>>(
     for step in 1..=steps {
         let task_brain = usize::from(signal);
         // 1. sense
-        for (agent, body) in agents.iter_mut().zip(&bodies) {
+        for (agent, body) in agents.iter_mut().zip(bodies.iter_mut()) {
             let inputs = agent.inputs_mut();
             robot.sense(body, inputs);
             if signal_input {
@@ -106,7 +106,7 @@ pub fn run<P: Profile, A: Agent<P::Net>>(
         }
         // 4, 5. move and collide
         for body in bodies.iter_mut() {
-            body.advance(robot.dt_move, &PLUS_MAZE, RADIUS);
+            body.advance(robot.dt_move, plus_maze(), RADIUS);
         }
         recorder.record(&bodies, &acting);
         // 6. fitness

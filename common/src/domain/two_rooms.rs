@@ -5,8 +5,10 @@
 //! the first collision ends the episode. MT and SPG use brain 0 in the
 //! hallway band and brain 1 in the rooms.
 
-use super::geometry::{Point, Wall, episode_steps, euclid};
-use super::maze_robot::{INITIAL_HEADING, MazeRobot, RADIUS};
+use std::sync::OnceLock;
+
+use super::geometry::{Point, Wall, WallGrid, episode_steps, euclid};
+use super::maze_robot::{self, INITIAL_HEADING, MazeRobot, RADIUS};
 use super::{Agent, Body, EnvOutcome, Recorder};
 use crate::profile::Profile;
 
@@ -176,6 +178,12 @@ fn in_band(y: f64) -> bool {
     BAND.0 < y && y < BAND.1
 }
 
+/// The walls, culled per cell.
+fn walls() -> &'static WallGrid {
+    static GRID: OnceLock<WallGrid> = OnceLock::new();
+    GRID.get_or_init(|| maze_robot::grid(&WALLS))
+}
+
 /// Runs the episode.
 pub fn run<P: Profile, A: Agent<P::Net>>(agents: &mut [A], record: bool) -> EnvOutcome {
     let robot = MazeRobot::new::<P>(DT);
@@ -200,11 +208,11 @@ pub fn run<P: Profile, A: Agent<P::Net>>(agents: &mut [A], record: bool) -> EnvO
             usize::from(!in_band(body.y))
         };
         // 1. sense, 2. think, 3. act
-        robot.sense::<P>(&body, &WALLS, target, agent.inputs_mut());
+        robot.sense::<P>(&mut body, walls(), target, agent.inputs_mut());
         let acting = agent.think(task_brain, &body);
         robot.act::<P>(&mut body, agent.actions(acting));
         // 4, 5. move and collide
-        let collided = body.advance(robot.dt_move, &WALLS, RADIUS);
+        let collided = body.advance(robot.dt_move, walls(), RADIUS);
         recorder.record(std::slice::from_ref(&body), &[acting]);
         if P::TWO_ROOMS_COUNTER {
             counter = if counter == 1 && in_band(body.y) {
