@@ -178,8 +178,29 @@ impl<N: Scalar> Brain<N> {
     }
 
     /// Sets the inputs and runs the two synchronous passes of one step.
-    #[inline]
+    // Not inlined, so `scripts/callgrind.sh` can count it apart.
+    #[inline(never)]
     pub fn activate(&mut self, inputs: &[N]) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2, checked on the line above.
+            unsafe { self.activate_avx2(inputs) };
+            return;
+        }
+        self.activate_portable(inputs);
+    }
+
+    /// [`Brain::activate`] compiled with AVX2: 4-wide rows instead of SSE2's
+    /// 2-wide. The same bits: each lane does the same IEEE multiply and add
+    /// in the same order, and Rust never fuses them into an FMA.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn activate_avx2(&mut self, inputs: &[N]) {
+        self.activate_portable(inputs);
+    }
+
+    #[inline(always)]
+    fn activate_portable(&mut self, inputs: &[N]) {
         let (n_in, n_hidden) = (self.n_in, self.n_hidden);
         let (input_rows, hidden_rows) = self.dense.split_at(n_in);
         // The inputs' partial sums, shared by both passes.
@@ -330,6 +351,8 @@ mod tests {
                 targets.push((bias, links));
             }
             let mut dense = b.finish();
+            // The portable path too, on a machine where `activate` takes AVX2.
+            let mut portable = dense.clone();
             let mut reference = Reference {
                 n_in,
                 n_hidden,
@@ -346,7 +369,12 @@ mod tests {
                     })
                     .collect();
                 dense.activate(&inputs);
+                portable.activate_portable(&inputs);
                 reference.activate(&inputs);
+                assert_eq!(
+                    portable.out.map(|v| v.to_f64().to_bits()),
+                    dense.out.map(|v| v.to_f64().to_bits())
+                );
                 for k in 0..4 {
                     let r = if k < 3 || pref { reference.out[k] } else { N::ZERO };
                     assert_eq!(

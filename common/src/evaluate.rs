@@ -80,6 +80,7 @@ pub fn evaluate(
 }
 
 /// The brains of every robot, decoded from shared CPPN queries.
+#[inline(never)]
 pub fn build_minds<P: Profile>(
     genome: &Genome,
     domain: Domain,
@@ -112,6 +113,7 @@ pub fn build_minds<P: Profile>(
 
 /// Runs the domain's environments on already-built agents: usually the
 /// [`Mind`]s of [`build_minds`]; scripted controllers fit too.
+#[inline(never)]
 pub fn simulate<P: Profile, A: Agent<P::Net>>(
     agents: &mut [A],
     domain: Domain,

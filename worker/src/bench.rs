@@ -25,6 +25,8 @@ pub struct BenchRow {
     pub genomes: usize,
     /// Evaluations per second.
     pub evaluations_per_second: f64,
+    /// Robot-steps simulated.
+    pub robot_steps: u64,
     /// Robot-steps per second.
     pub robot_steps_per_second: f64,
     /// Nanoseconds per robot-step (decode included).
@@ -64,6 +66,7 @@ fn run<P: Profile>(domain: Domain, method: Method, genomes: usize, seed: u64) ->
         profile: P::KIND,
         genomes,
         evaluations_per_second: genomes as f64 / secs,
+        robot_steps,
         robot_steps_per_second: robot_steps as f64 / secs,
         ns_per_robot_step: secs * 1e9 / robot_steps as f64,
         decode_share: decode.as_secs_f64() / secs,

@@ -63,15 +63,18 @@ pub fn ray_reading(walls: &[Wall], p: Point, q: Point, range: f64) -> f64 {
     let mut reading = range;
     for w in walls {
         let (a, b) = (w.a, w.b);
-        let r_top = (a.1 - c.1) * dcx - (a.0 - c.0) * dcy;
-        let s_top = (a.1 - c.1) * (b.0 - a.0) - (a.0 - c.0) * (b.1 - a.1);
         let bot = (b.0 - a.0) * dcy - (b.1 - a.1) * dcx;
         if bot == 0.0 {
             continue;
         }
-        let r = r_top / bot;
-        let s = s_top / bot;
-        if r > 0.0 && r < 1.0 && s > 0.0 && s < 1.0 {
+        // Early out: s is computed only when r is in range (the same values
+        // as computing both, in the same operation order).
+        let r = ((a.1 - c.1) * dcx - (a.0 - c.0) * dcy) / bot;
+        if !(r > 0.0 && r < 1.0) {
+            continue;
+        }
+        let s = ((a.1 - c.1) * (b.0 - a.0) - (a.0 - c.0) * (b.1 - a.1)) / bot;
+        if s > 0.0 && s < 1.0 {
             let hit = (a.0 + r * (b.0 - a.0), a.1 + r * (b.1 - a.1));
             let dist = euclid(p, hit);
             if dist < reading {

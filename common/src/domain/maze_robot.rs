@@ -60,7 +60,8 @@ impl MazeRobot {
     }
 
     /// Step 1: five rangefinder inputs, then the four pie slices towards `goal`.
-    #[inline]
+    // Not inlined, so `scripts/callgrind.sh` can count sensing apart.
+    #[inline(never)]
     pub fn sense<P: Profile>(
         &self,
         body: &mut Body,

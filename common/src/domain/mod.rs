@@ -122,7 +122,8 @@ impl Body {
     /// Steps 4 and 5 of section 1: move with this step's v and turned h
     /// (`dt_move` = the profile's dt), wrap h, and undo the move on
     /// contact with a wall. Returns whether it collided.
-    #[inline]
+    // Not inlined, so `scripts/callgrind.sh` can count it apart.
+    #[inline(never)]
     pub fn advance(&mut self, dt_move: f64, walls: &WallGrid, radius: f64) -> bool {
         let (ox, oy) = (self.x, self.y);
         let key = self.h.to_bits();

@@ -91,7 +91,8 @@ impl PatrolRobot {
     }
 
     /// Step 1: the six scaled rangefinder inputs, written to `inputs[..6]`.
-    #[inline]
+    // Not inlined, so `scripts/callgrind.sh` can count sensing apart.
+    #[inline(never)]
     pub fn sense<N: Scalar>(&self, body: &mut Body, inputs: &mut [N]) {
         let p = body.pos();
         let walls = plus_maze().near(p);
