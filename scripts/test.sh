@@ -18,6 +18,14 @@ if ! command -v grpcurl >/dev/null 2>&1; then
 fi
 grpcurl -version
 # Headless Chromium for the replay page's test (tests/tests/report.rs).
+if ! command -v valgrind >/dev/null 2>&1; then
+    if [ "$(id -u)" -eq 0 ] && command -v apt-get >/dev/null 2>&1; then
+        apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq valgrind >/dev/null
+    else
+        echo "valgrind is needed for scripts/callgrind.sh: install Debian's valgrind package" >&2
+        exit 1
+    fi
+fi
 if ! command -v chromium >/dev/null 2>&1; then
     if [ "$(id -u)" -eq 0 ] && command -v apt-get >/dev/null 2>&1; then
         apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null
@@ -60,4 +68,8 @@ bash scripts/fuzz.sh "${MBH_FUZZ_SECONDS:-20}"
 
 step "benches build and run once (no timing)"
 cargo bench -p common --bench evaluate -- --test >/dev/null
+"$MBH_BIN_DIR/worker" bench --genomes 2 --domain team_patrol,dual_task --method 1M,3M >/dev/null
+"$MBH_BIN_DIR/master" bench-master --seconds 1 --connections 2 >/dev/null
+scripts/callgrind.sh 1 >/dev/null
+scripts/scaling.sh >/dev/null
 echo "benches ok"

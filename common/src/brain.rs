@@ -211,12 +211,18 @@ impl<N: Scalar> Brain<N> {
             let cols = if last { self.cols } else { self.hidden_cols };
             let mut acc = prefix;
             add_rows(&mut acc, &self.hidden[..n_hidden], hidden_rows, cols);
-            for t in 0..n_hidden {
-                self.hidden[t] = (acc[t] + self.bias[t]).sigmoid();
+            for ((h, &a), &b) in self.hidden[..n_hidden].iter_mut().zip(&acc).zip(&self.bias) {
+                *h = (a + b).sigmoid();
             }
             if last {
-                for t in n_hidden..self.n_targets {
-                    self.out[t - n_hidden] = (acc[t] + self.bias[t]).sigmoid();
+                let (t0, t1) = (n_hidden, self.n_targets);
+                for ((o, &a), &b) in self
+                    .out
+                    .iter_mut()
+                    .zip(&acc[t0..t1])
+                    .zip(&self.bias[t0..t1])
+                {
+                    *o = (a + b).sigmoid();
                 }
             }
         }
@@ -339,7 +345,11 @@ mod tests {
             let mut targets = Vec::new();
             let mut b = BrainBuilder::<N>::new(n_in, n_hidden, pref);
             for t in 0..n_targets {
-                let first = if t >= n_hidden && t < n_hidden + 3 { n_in } else { 0 };
+                let first = if t >= n_hidden && t < n_hidden + 3 {
+                    n_in
+                } else {
+                    0
+                };
                 let mut links: Vec<(usize, N)> = Vec::new();
                 for s in first..n_in + n_hidden {
                     if rng.uniform() < density {
@@ -376,7 +386,11 @@ mod tests {
                     dense.out.map(|v| v.to_f64().to_bits())
                 );
                 for k in 0..4 {
-                    let r = if k < 3 || pref { reference.out[k] } else { N::ZERO };
+                    let r = if k < 3 || pref {
+                        reference.out[k]
+                    } else {
+                        N::ZERO
+                    };
                     assert_eq!(
                         dense.value(k).to_f64().to_bits(),
                         r.to_f64().to_bits(),

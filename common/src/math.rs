@@ -68,6 +68,13 @@ pub fn atan2(y: f64, x: f64) -> f64 {
     y.atan2(x)
 }
 
+/// The name of the implementation in use.
+#[cfg(not(feature = "core-math"))]
+pub const IMPLEMENTATION: &str = "platform libm (glibc on Linux)";
+/// The name of the implementation in use.
+#[cfg(feature = "core-math")]
+pub const IMPLEMENTATION: &str = "CORE-MATH (correctly rounded)";
+
 #[cfg(test)]
 mod tests {
     #[test]
@@ -82,10 +89,3 @@ mod tests {
         }
     }
 }
-
-/// The name of the implementation in use.
-#[cfg(not(feature = "core-math"))]
-pub const IMPLEMENTATION: &str = "platform libm (glibc on Linux)";
-/// The name of the implementation in use.
-#[cfg(feature = "core-math")]
-pub const IMPLEMENTATION: &str = "CORE-MATH (correctly rounded)";

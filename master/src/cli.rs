@@ -238,6 +238,23 @@ pub enum Command {
         #[command(flatten)]
         client: ClientArgs,
     },
+    /// Benchmark the master's own cost: a scratch `master serve` driven by
+    /// bench-only clients that answer every lease at once with synthetic
+    /// fitness; prints evaluations/s and master CPU per evaluation.
+    BenchMaster {
+        /// Instant-answer sessions.
+        #[arg(long, default_value_t = 8)]
+        connections: usize,
+        /// Slots each session announces.
+        #[arg(long, default_value_t = 16)]
+        slots: u32,
+        /// Measured seconds (after a 2 s warm-up).
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+    },
     /// The paper's tests on your own data: CSV of group,value -> JSON
     /// (Kruskal-Wallis, pairwise Mann-Whitney U, Bonferroni).
     Stats {
@@ -771,6 +788,43 @@ pub async fn main(cli: Cli) -> anyhow::Result<()> {
                 eval.robot_steps,
                 out.display()
             )?;
+        }
+        Command::BenchMaster {
+            connections,
+            slots,
+            seconds,
+            json,
+        } => {
+            let exe = std::env::current_exe().context("cannot find this executable")?;
+            let b = crate::bench::run(&exe, connections, slots, seconds).await?;
+            if json {
+                outln!("{}", serde_json::to_string(&b)?)?;
+            } else {
+                outln!(
+                    "master overhead, bench-only instant-answer client: {} sessions x {} slots, {:.1} s",
+                    b.connections,
+                    b.slots,
+                    b.seconds
+                )?;
+                outln!(
+                    "evaluations/s sustained     {:>12.0}",
+                    b.evaluations_per_second
+                )?;
+                outln!(
+                    "master CPU per evaluation   {:>12.2} us ({:.1} CPU-seconds for {} evaluations)",
+                    b.master_cpu_micros_per_evaluation,
+                    b.master_cpu_seconds,
+                    b.evaluations
+                )?;
+                outln!(
+                    "dual-task 1M evaluation     {:>12.1} us on one worker core",
+                    b.dual_task_evaluation_micros
+                )?;
+                outln!(
+                    "master share of one eval    {:>12.2} %",
+                    b.master_share_of_evaluation * 100.0
+                )?;
+            }
         }
         Command::Stats { file } => {
             let text = std::fs::read_to_string(&file)

@@ -3,6 +3,8 @@
 //! them (feature `service`, on by default).
 
 #[cfg(feature = "service")]
+pub mod bench;
+#[cfg(feature = "service")]
 pub mod cli;
 pub mod evolve;
 pub mod experiment;

@@ -151,7 +151,10 @@ pub struct WallGrid {
 impl WallGrid {
     /// The grid of `walls` for tests out to `reach`, with square cells of side `cell`.
     pub fn new(walls: &[Wall], reach: f64, cell: f64) -> WallGrid {
-        let (mut lo, mut hi) = ((f64::INFINITY, f64::INFINITY), (f64::NEG_INFINITY, f64::NEG_INFINITY));
+        let (mut lo, mut hi) = (
+            (f64::INFINITY, f64::INFINITY),
+            (f64::NEG_INFINITY, f64::NEG_INFINITY),
+        );
         for w in walls {
             for q in [w.a, w.b] {
                 lo = (lo.0.min(q.0), lo.1.min(q.1));
