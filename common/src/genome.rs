@@ -8,7 +8,9 @@
 //! structure, ids, links, limits), then against the domain and method it
 //! is evaluated for ([`Genome::validate_for`]: inputs and modules).
 
-use std::collections::{HashMap, HashSet};
+// FxHash: these maps key small integers of a bounded genome (GenomeLimits),
+// and nothing iterates them, so a fast fixed hash is safe and changes no result.
+use rustc_hash::{FxHashMap as HashMap, FxHashSet as HashSet};
 use std::fmt;
 
 use serde::{Deserialize, Serialize};
@@ -439,7 +441,8 @@ impl Genome {
                 limit: limits.max_links,
             });
         }
-        let mut kinds: HashMap<u32, NeuronKind> = HashMap::with_capacity(self.neurons.len());
+        let mut kinds: HashMap<u32, NeuronKind> =
+            HashMap::with_capacity_and_hasher(self.neurons.len(), Default::default());
         for n in &self.neurons {
             if kinds.insert(n.id, n.kind).is_some() {
                 return Err(GenomeError::DuplicateNeuron { id: n.id });
@@ -474,7 +477,7 @@ impl Genome {
         if biases != 1 {
             return Err(GenomeError::BiasCount { count: biases });
         }
-        let mut names = HashSet::new();
+        let mut names = HashSet::default();
         for n in self.neurons.iter().filter(|n| n.kind == NeuronKind::Input) {
             if let Some(name) = n.input
                 && !names.insert(name)
@@ -485,7 +488,8 @@ impl Genome {
                 });
             }
         }
-        let mut pairs: HashMap<(u32, u32), u64> = HashMap::with_capacity(self.links.len());
+        let mut pairs: HashMap<(u32, u32), u64> =
+            HashMap::with_capacity_and_hasher(self.links.len(), Default::default());
         let mut previous: Option<u64> = None;
         for l in &self.links {
             if let Some(p) = previous {

@@ -15,10 +15,15 @@ use common::{Domain, Method};
 use serde::{Deserialize, Serialize};
 
 use crate::neat::config::{ConfigError, NeatConfig};
-use crate::neat::population::{EvalResult, Population, ReproductionError};
+use crate::neat::population::{EvalResult, Individual, Population, ReproductionError};
 
-/// Version of the checkpoint format.
-pub const CHECKPOINT_VERSION: u32 = 1;
+/// Version of the checkpoint format: 2 stores genomes in their protobuf
+/// wire form after a JSON header (see [`Run::checkpoint_bytes`]); version 1,
+/// all JSON, is still read.
+pub const CHECKPOINT_VERSION: u32 = 2;
+
+/// The first bytes of a version-2 checkpoint (a version-1 one starts with `{`).
+pub const CHECKPOINT_MAGIC: &[u8; 6] = b"MBHCK\x02";
 
 /// What can go wrong with a run.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -47,7 +52,7 @@ pub enum RunError {
     Reproduction(#[from] ReproductionError),
     /// A checkpoint of another format version.
     #[error(
-        "checkpoint format version {found} is not supported (this build reads version {expected})"
+        "checkpoint format version {found} is not supported (this build reads versions 1 to {expected})"
     )]
     CheckpointVersion { found: u32, expected: u32 },
     /// The checkpoint does not parse.
@@ -256,14 +261,38 @@ impl Run {
         }
     }
 
-    /// The checkpoint as bytes (JSON).
+    /// The checkpoint as bytes, format version 2: [`CHECKPOINT_MAGIC`], the
+    /// length (u32, little-endian) of a JSON header holding everything but
+    /// the genomes, the header, then each individual's genome in order as a
+    /// length-delimited protobuf `Genome` (the wire form, which keeps every
+    /// bit). About a quarter of the all-JSON size and far cheaper to write:
+    /// the master writes one per run and generation (`docs/performance.md`).
     pub fn checkpoint_bytes(&self) -> Vec<u8> {
-        serde_json::to_vec(&self.checkpoint()).expect("a checkpoint always serialises")
+        use prost::Message;
+        let header = serde_json::to_vec(&CheckpointHeader::of(self))
+            .expect("a checkpoint header always serialises");
+        let mut out = Vec::with_capacity(header.len() + 1024 * self.population.individuals.len());
+        out.extend_from_slice(CHECKPOINT_MAGIC);
+        out.extend_from_slice(&(header.len() as u32).to_le_bytes());
+        out.extend_from_slice(&header);
+        for i in &self.population.individuals {
+            common::wire::genome_to_wire(&i.genome)
+                .encode_length_delimited(&mut out)
+                .expect("a Vec grows as needed");
+        }
+        out
+    }
+
+    /// The checkpoint in the all-JSON format version 1 (for tests and tools).
+    pub fn checkpoint_json(&self) -> Vec<u8> {
+        let mut c = self.checkpoint();
+        c.version = 1;
+        serde_json::to_vec(&c).expect("a checkpoint always serialises")
     }
 
     /// Continues from a checkpoint.
     pub fn restore(c: Checkpoint) -> Result<Run, RunError> {
-        if c.version != CHECKPOINT_VERSION {
+        if !(1..=CHECKPOINT_VERSION).contains(&c.version) {
             return Err(RunError::CheckpointVersion {
                 found: c.version,
                 expected: CHECKPOINT_VERSION,
@@ -282,10 +311,179 @@ impl Run {
         })
     }
 
-    /// Continues from checkpoint bytes.
+    /// Continues from checkpoint bytes of either format version.
     pub fn restore_bytes(bytes: &[u8]) -> Result<Run, RunError> {
-        let c: Checkpoint =
-            serde_json::from_slice(bytes).map_err(|e| RunError::CheckpointData(e.to_string()))?;
-        Run::restore(c)
+        let data = |e: String| RunError::CheckpointData(e);
+        let Some(rest) = bytes.strip_prefix(CHECKPOINT_MAGIC) else {
+            let c: Checkpoint = serde_json::from_slice(bytes).map_err(|e| data(e.to_string()))?;
+            return Run::restore(c);
+        };
+        let (len, rest) = rest
+            .split_first_chunk::<4>()
+            .ok_or_else(|| data("truncated before the header length".into()))?;
+        let len = u32::from_le_bytes(*len) as usize;
+        if rest.len() < len {
+            return Err(data(format!(
+                "the header needs {len} bytes, {} remain",
+                rest.len()
+            )));
+        }
+        let (header, mut genomes) = rest.split_at(len);
+        let header: CheckpointHeader =
+            serde_json::from_slice(header).map_err(|e| data(format!("header: {e}")))?;
+        let limits = common::genome::GenomeLimits::default();
+        let mut decoded = Vec::with_capacity(header.population.individuals.len());
+        for k in 0..header.population.individuals.len() {
+            use prost::Message;
+            let w = common::wire::v1::Genome::decode_length_delimited(&mut genomes)
+                .map_err(|e| data(format!("genome {k}: {e}")))?;
+            let g = common::wire::genome_from_wire(&w, header.method, &limits)
+                .map_err(|e| data(format!("genome {k}: {e}")))?;
+            decoded.push(g);
+        }
+        if !genomes.is_empty() {
+            return Err(data(format!(
+                "{} bytes after the last genome",
+                genomes.len()
+            )));
+        }
+        Run::restore(header.into_checkpoint(decoded))
+    }
+}
+
+/// A version-2 checkpoint's JSON header: the [`Checkpoint`] without the genomes.
+#[derive(Serialize, Deserialize)]
+struct CheckpointHeader {
+    version: u32,
+    domain: Domain,
+    method: Method,
+    config: NeatConfig,
+    generation: u32,
+    initialised: bool,
+    best_fitness: f64,
+    rng: RngState,
+    population: PopulationHeader,
+}
+
+/// [`Population`] without the genomes.
+#[derive(Serialize, Deserialize)]
+struct PopulationHeader {
+    individuals: Vec<IndividualHeader>,
+    species: Vec<crate::neat::speciate::Species>,
+    threshold: f64,
+    delta: f64,
+    adjusting: bool,
+    complexity: f32,
+    complexity_ref: f32,
+    innovations: crate::neat::mutate::Innovations,
+    next_genome: u64,
+    next_species: u64,
+}
+
+/// [`Individual`] without its genome.
+#[derive(Serialize, Deserialize)]
+struct IndividualHeader {
+    id: u64,
+    age: u32,
+    species: u64,
+    parent_species: [Option<u64>; 2],
+    result: Option<EvalResult>,
+}
+
+impl CheckpointHeader {
+    fn of(run: &Run) -> CheckpointHeader {
+        // Destructured field by field, so a field added to the population
+        // or an individual cannot be left out of checkpoints unnoticed.
+        let Population {
+            individuals,
+            species,
+            threshold,
+            delta,
+            adjusting,
+            complexity,
+            complexity_ref,
+            innovations,
+            next_genome,
+            next_species,
+        } = &run.population;
+        CheckpointHeader {
+            version: CHECKPOINT_VERSION,
+            domain: run.domain,
+            method: run.method,
+            config: run.config.clone(),
+            generation: run.generation,
+            initialised: run.initialised,
+            best_fitness: run.best_fitness,
+            rng: run.rng.state(),
+            population: PopulationHeader {
+                individuals: individuals
+                    .iter()
+                    .map(|i| {
+                        let Individual {
+                            id,
+                            genome: _,
+                            age,
+                            species,
+                            parent_species,
+                            result,
+                        } = i;
+                        IndividualHeader {
+                            id: *id,
+                            age: *age,
+                            species: *species,
+                            parent_species: *parent_species,
+                            result: result.clone(),
+                        }
+                    })
+                    .collect(),
+                species: species.clone(),
+                threshold: *threshold,
+                delta: *delta,
+                adjusting: *adjusting,
+                complexity: *complexity,
+                complexity_ref: *complexity_ref,
+                innovations: innovations.clone(),
+                next_genome: *next_genome,
+                next_species: *next_species,
+            },
+        }
+    }
+
+    fn into_checkpoint(self, genomes: Vec<Genome>) -> Checkpoint {
+        let p = self.population;
+        Checkpoint {
+            version: self.version,
+            domain: self.domain,
+            method: self.method,
+            config: self.config,
+            generation: self.generation,
+            initialised: self.initialised,
+            best_fitness: self.best_fitness,
+            rng: self.rng,
+            population: Population {
+                individuals: p
+                    .individuals
+                    .into_iter()
+                    .zip(genomes)
+                    .map(|(i, genome)| Individual {
+                        id: i.id,
+                        genome,
+                        age: i.age,
+                        species: i.species,
+                        parent_species: i.parent_species,
+                        result: i.result,
+                    })
+                    .collect(),
+                species: p.species,
+                threshold: p.threshold,
+                delta: p.delta,
+                adjusting: p.adjusting,
+                complexity: p.complexity,
+                complexity_ref: p.complexity_ref,
+                innovations: p.innovations,
+                next_genome: p.next_genome,
+                next_species: p.next_species,
+            },
+        }
     }
 }

@@ -427,14 +427,56 @@ fn results_of_the_wrong_shape_are_refused() {
     );
     assert_eq!(run.generation(), 0, "nothing was applied");
     assert_eq!(run.pending().len(), 50);
-    let bytes = run.checkpoint_bytes();
-    let mut v: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
+    let mut c = run.checkpoint();
+    c.version = 99;
+    let e = Run::restore(c).unwrap_err().to_string();
+    assert!(e.contains("version 99"), "{e}");
+    let mut v: serde_json::Value = serde_json::from_slice(&run.checkpoint_json()).unwrap();
     v["version"] = 99.into();
     let e = Run::restore_bytes(v.to_string().as_bytes())
         .unwrap_err()
         .to_string();
     assert!(e.contains("version 99"), "{e}");
     assert!(Run::restore_bytes(b"{").is_err());
+}
+
+#[test]
+fn both_checkpoint_formats_restore_the_same_run_and_damage_is_refused() {
+    let mut run = small_run(5);
+    for _ in 0..6 {
+        let results = random_fitness(&run, 9);
+        run.next_generation(results).unwrap();
+    }
+    let v2 = run.checkpoint_bytes();
+    let v1 = run.checkpoint_json();
+    assert!(v2.starts_with(master::run::CHECKPOINT_MAGIC) && v1.starts_with(b"{"));
+    assert!(
+        v2.len() * 2 < v1.len(),
+        "v2 {} bytes, v1 {}",
+        v2.len(),
+        v1.len()
+    );
+    let mut from_v2 = Run::restore_bytes(&v2).unwrap();
+    let mut from_v1 = Run::restore_bytes(&v1).unwrap();
+    assert_eq!(from_v2.checkpoint_bytes(), v2);
+    assert_eq!(from_v1.checkpoint_bytes(), v2);
+    assert_eq!(from_v2.checkpoint_json(), v1);
+    // All three continue identically.
+    for g in 0..4 {
+        let results = random_fitness(&run, 100 + g);
+        run.next_generation(results.clone()).unwrap();
+        from_v2.next_generation(results.clone()).unwrap();
+        from_v1.next_generation(results).unwrap();
+    }
+    assert_eq!(from_v2.checkpoint_bytes(), run.checkpoint_bytes());
+    assert_eq!(from_v1.checkpoint_bytes(), run.checkpoint_bytes());
+    // Every truncation and trailing bytes are errors, never a different run.
+    for cut in [0, 3, 6, 9, 20, v2.len() / 2, v2.len() - 1] {
+        assert!(Run::restore_bytes(&v2[..cut]).is_err(), "cut at {cut}");
+    }
+    let mut longer = v2.clone();
+    longer.push(0);
+    assert!(Run::restore_bytes(&longer).is_err());
 }
 
 #[test]

@@ -1,6 +1,6 @@
 //! Crossover of two parents (`spec/neat.md` 5.6), copying genes so parents never change.
 
-use std::collections::HashMap;
+use rustc_hash::FxHashMap as HashMap;
 
 use common::genome::{Genome, GenomeError, Link, Neuron, NeuronKind};
 use common::rng::RunRng;
@@ -34,7 +34,8 @@ pub fn crossover(
     let combine = rng.uniform() < combine;
     let (a, b) = (g1.links(), g2.links());
     let mut child: Vec<Link> = Vec::with_capacity(a.len().max(b.len()));
-    let mut by_pair: HashMap<(u32, u32), usize> = HashMap::with_capacity(a.len() + b.len());
+    let mut by_pair: HashMap<(u32, u32), usize> =
+        HashMap::with_capacity_and_hasher(a.len() + b.len(), Default::default());
     let mut add = |gene: &Link, overwrite: bool| match by_pair.get(&(gene.source, gene.target)) {
         Some(&k) => {
             if overwrite {

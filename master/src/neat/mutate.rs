@@ -6,7 +6,7 @@
 //! ids for the same change within a generation; module mutation always
 //! takes fresh ids.
 
-use std::collections::HashMap;
+use rustc_hash::FxHashMap as HashMap;
 
 use common::genome::{Activation, Genome, GenomeError, GenomeLimits, Link, Neuron, NeuronKind};
 use common::rng::RunRng;

@@ -7,7 +7,7 @@
 //! 1's outputs, and the population kept at exactly N (largest-remainder
 //! targets, `S = T - E - A`).
 
-use std::collections::HashMap;
+use rustc_hash::FxHashMap as HashMap;
 
 use common::genome::{Genome, GenomeError};
 use common::rng::RunRng;
