@@ -36,6 +36,10 @@ pub struct QueryPoint<N> {
     pub y2: N,
 }
 
+/// A subset of a CPPN's ops, in program order (see [`Cppn::program_for`]).
+#[derive(Debug, Clone)]
+pub struct Program(Vec<u32>);
+
 /// A genome's CPPN, ready to query many times.
 #[derive(Debug, Clone)]
 pub struct Cppn<N> {
@@ -161,6 +165,49 @@ impl<N: Scalar> Cppn<N> {
     /// those inputs) and writes every output, in output-id order, to `out`.
     #[inline]
     pub fn query(&mut self, p: QueryPoint<N>, z: N, s: N, out: &mut [N]) {
+        let all = Program((0..self.ops.len() as u32).collect());
+        self.query_program(&all, p, z, s, out);
+    }
+
+    /// The ops the outputs selected by `needed` (by output index) depend on,
+    /// in program order: querying with it computes those outputs with the
+    /// same bits as [`Cppn::query`] and skips every other node.
+    pub fn program_for(&self, needed: impl Fn(usize) -> bool) -> Program {
+        let mut need = vec![false; self.values.len()];
+        for (j, &slot) in self.output_slots.iter().enumerate() {
+            if needed(j) {
+                need[slot as usize] = true;
+            }
+        }
+        // Sources always come earlier in the program, so one backward pass
+        // finds every dependency.
+        let mut keep = vec![false; self.ops.len()];
+        for (i, op) in self.ops.iter().enumerate().rev() {
+            if need[op.slot as usize] {
+                keep[i] = true;
+                for &(src, _) in &self.terms[op.start as usize..op.end as usize] {
+                    need[src as usize] = true;
+                }
+            }
+        }
+        Program(
+            (0..self.ops.len() as u32)
+                .filter(|&i| keep[i as usize])
+                .collect(),
+        )
+    }
+
+    /// [`Cppn::query`] running only `program` (from [`Cppn::program_for`]):
+    /// the outputs it was made for are exact, the others in `out` are stale.
+    #[inline]
+    pub fn query_program(
+        &mut self,
+        program: &Program,
+        p: QueryPoint<N>,
+        z: N,
+        s: N,
+        out: &mut [N],
+    ) {
         // No clearing is needed: every op writes its slot before any later op
         // reads it, and back edges (which would read a cleared 0) are left out.
         let v = &mut self.values;
@@ -169,7 +216,8 @@ impl<N: Scalar> Cppn<N> {
                 v[slot as usize] = value;
             }
         }
-        for op in &self.ops {
+        for &k in &program.0 {
+            let op = &self.ops[k as usize];
             let mut acc = N::ZERO;
             for &(src, w) in &self.terms[op.start as usize..op.end as usize] {
                 acc = acc + w * v[src as usize];
@@ -191,6 +239,42 @@ impl<N: Scalar> Cppn<N> {
 mod tests {
     use super::*;
     use crate::genome::{GenomeLimits, Link, Neuron};
+    /// A program for some outputs computes them with the bits of the full
+    /// query, on sample genomes of every method with hidden nodes.
+    #[test]
+    fn a_partial_program_gives_the_full_querys_bits() {
+        use crate::names::{Domain, Method};
+        for &method in Method::ALL {
+            for seed in 0..20 {
+                let g = crate::sample::sample_genome(Domain::DualTask, method, seed, 4);
+                let mut full = Cppn::<f64>::new(&g);
+                let mut part = full.clone();
+                let o = full.outputs();
+                for role in 0..3 {
+                    let program = part.program_for(|j| j % 3 == role);
+                    for q in 0..10 {
+                        let t = q as f64 * 0.17 - 0.8;
+                        let p = QueryPoint {
+                            x1: t,
+                            y1: -t,
+                            x2: 0.3 * t,
+                            y2: 1.0 - t,
+                        };
+                        let (mut a, mut b) = (vec![0.0; o], vec![0.0; o]);
+                        full.query(p, 0.5, 1.0, &mut a);
+                        part.query_program(&program, p, 0.5, 1.0, &mut b);
+                        for j in (0..o).filter(|j| j % 3 == role) {
+                            assert_eq!(
+                                a[j].to_bits(),
+                                b[j].to_bits(),
+                                "{method} seed {seed} output {j}"
+                            );
+                        }
+                    }
+                }
+            }
+        }
+    }
 
     fn n(
         id: u32,

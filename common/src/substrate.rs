@@ -11,7 +11,7 @@
 //! from the same query results, and builds all the brains.
 
 use crate::brain::{Brain, BrainBuilder};
-use crate::cppn::{Cppn, QueryPoint};
+use crate::cppn::{Cppn, Program, QueryPoint};
 use crate::names::{Domain, Method};
 use crate::profile::{Profile, Scalar};
 
@@ -161,6 +161,12 @@ pub struct Decoder<N> {
     results: Vec<N>,
     /// The query points: per target, its bias query then its link queries.
     plan: Vec<TargetPlan<N>>,
+    /// The CPPN ops that the B outputs, the W outputs and the P outputs need:
+    /// a bias query reads only B, a link query only W (P for the preference
+    /// neuron), so each runs only what its outputs depend on (same bits).
+    bias_ops: Program,
+    weight_ops: Program,
+    preference_ops: Program,
 }
 
 #[derive(Debug, Clone)]
@@ -229,12 +235,19 @@ impl<N: Scalar> Decoder<N> {
         }
         let queries: usize = plan.iter().map(|t| 1 + t.links.len()).sum();
         let results = vec![N::ZERO; queries * cppn.outputs()];
+        // Output j of module j / k has role j % k: W, B, then P.
+        let bias_ops = cppn.program_for(|j| j % k == 1);
+        let weight_ops = cppn.program_for(|j| j % k == 0);
+        let preference_ops = cppn.program_for(|j| j % k == 2);
         Decoder {
             layout,
             cppn,
             k,
             results,
             plan,
+            bias_ops,
+            weight_ops,
+            preference_ops,
         }
     }
 
@@ -249,8 +262,22 @@ impl<N: Scalar> Decoder<N> {
         let o = self.cppn.outputs();
         let mut at = 0;
         for t in &self.plan {
-            for p in std::iter::once(&t.bias_point).chain(t.links.iter().map(|(_, p)| p)) {
-                self.cppn.query(*p, z, s, &mut self.results[at..at + o]);
+            self.cppn.query_program(
+                &self.bias_ops,
+                t.bias_point,
+                z,
+                s,
+                &mut self.results[at..at + o],
+            );
+            at += o;
+            let ops = if t.preference {
+                &self.preference_ops
+            } else {
+                &self.weight_ops
+            };
+            for (_, p) in &t.links {
+                self.cppn
+                    .query_program(ops, *p, z, s, &mut self.results[at..at + o]);
                 at += o;
             }
         }
