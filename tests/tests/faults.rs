@@ -65,7 +65,7 @@ fn wait_done(db: &Path, timeout: Duration) {
 #[test]
 fn twenty_four_worker_kills_change_nothing() {
     let dir = TempDir::new("faults-workers");
-    let toml = experiment(&dir, "worker-kills", 300, 120);
+    let toml = experiment(&dir, "worker-kills", 300, 600);
     let reference = standalone_history(&dir, &toml, 2);
     let port = free_port();
     let db = dir.join("served.sqlite");
@@ -105,7 +105,7 @@ fn twenty_four_worker_kills_change_nothing() {
 #[test]
 fn six_master_kills_one_inside_a_checkpoint_change_nothing() {
     let dir = TempDir::new("faults-master");
-    let toml = experiment(&dir, "master-kills", 150, 60);
+    let toml = experiment(&dir, "master-kills", 150, 150);
     let reference = standalone_history(&dir, &toml, 2);
     let port = free_port();
     let db = dir.join("served.sqlite");
@@ -183,7 +183,7 @@ fn metric(port: u16, name: &str) -> f64 {
 #[test]
 fn a_stalled_workers_stale_results_are_ignored_and_counted() {
     let dir = TempDir::new("faults-stall");
-    let toml = experiment(&dir, "stall", 150, 30);
+    let toml = experiment(&dir, "stall", 150, 60);
     let reference = standalone_history(&dir, &toml, 1);
     let port = free_port();
     let mport = free_port();
@@ -227,7 +227,7 @@ fn a_stalled_workers_stale_results_are_ignored_and_counted() {
 #[test]
 fn workers_joining_and_leaving_change_nothing() {
     let dir = TempDir::new("faults-churn");
-    let toml = experiment(&dir, "churn", 150, 40);
+    let toml = experiment(&dir, "churn", 150, 150);
     let reference = standalone_history(&dir, &toml, 1);
     let port = free_port();
     let db = dir.join("served.sqlite");

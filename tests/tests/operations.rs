@@ -226,7 +226,7 @@ fn metrics_and_online_backup() {
     let maddr = format!("127.0.0.1:{mport}");
     let _m = start_master(&dir, port, &db, &["--metrics", &maddr], "m.log");
     let _w = start_worker(&dir, port, "w", &[]);
-    let (ok, _, err) = master_cli(port, &["submit", toml(&dir, 30).to_str().unwrap()]);
+    let (ok, _, err) = master_cli(port, &["submit", toml(&dir, 300).to_str().unwrap()]);
     assert!(ok, "{err}");
     wait_until(Duration::from_secs(60), "generation 3", || {
         max_generation(&db) >= 3
