@@ -231,6 +231,10 @@ fn metrics_and_online_backup() {
     wait_until(Duration::from_secs(60), "generation 3", || {
         max_generation(&db) >= 3
     });
+    // The gauges are refreshed periodically: wait for the worker to show.
+    wait_until(Duration::from_secs(30), "mbh_workers 1", || {
+        http_get(mport).contains("mbh_workers 1")
+    });
     let text = http_get(mport);
     for m in [
         "mbh_evaluations_total",
