@@ -165,8 +165,7 @@ impl<N: Scalar> Cppn<N> {
     /// those inputs) and writes every output, in output-id order, to `out`.
     #[inline]
     pub fn query(&mut self, p: QueryPoint<N>, z: N, s: N, out: &mut [N]) {
-        let all = Program((0..self.ops.len() as u32).collect());
-        self.query_program(&all, p, z, s, out);
+        self.run(0..self.ops.len(), p, z, s, out);
     }
 
     /// The ops the outputs selected by `needed` (by output index) depend on,
@@ -208,6 +207,19 @@ impl<N: Scalar> Cppn<N> {
         s: N,
         out: &mut [N],
     ) {
+        self.run(program.0.iter().map(|&k| k as usize), p, z, s, out);
+    }
+
+    /// Evaluates the ops `ops` (ascending indices) and writes every output.
+    #[inline(always)]
+    fn run(
+        &mut self,
+        ops: impl Iterator<Item = usize>,
+        p: QueryPoint<N>,
+        z: N,
+        s: N,
+        out: &mut [N],
+    ) {
         // No clearing is needed: every op writes its slot before any later op
         // reads it, and back edges (which would read a cleared 0) are left out.
         let v = &mut self.values;
@@ -216,8 +228,8 @@ impl<N: Scalar> Cppn<N> {
                 v[slot as usize] = value;
             }
         }
-        for &k in &program.0 {
-            let op = &self.ops[k as usize];
+        for k in ops {
+            let op = &self.ops[k];
             let mut acc = N::ZERO;
             for &(src, w) in &self.terms[op.start as usize..op.end as usize] {
                 acc = acc + w * v[src as usize];

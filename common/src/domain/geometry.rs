@@ -218,11 +218,6 @@ impl WallGrid {
             &self.all
         }
     }
-
-    /// Every wall, in order.
-    pub fn walls(&self) -> &[Wall] {
-        &self.all
-    }
 }
 
 /// Steps of an episode of duration `t` at step `dt`: run while elapsed < t,
