@@ -17,23 +17,20 @@ if ! command -v grpcurl >/dev/null 2>&1; then
     hash -r
 fi
 grpcurl -version
-# Headless Chromium for the replay page's test (tests/tests/report.rs).
-if ! command -v valgrind >/dev/null 2>&1; then
+# A Debian package the tests need, installed when missing (root and apt only).
+need_deb() { # command package why
+    command -v "$1" >/dev/null 2>&1 && return
     if [ "$(id -u)" -eq 0 ] && command -v apt-get >/dev/null 2>&1; then
-        apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq valgrind >/dev/null
+        apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "$2" >/dev/null
     else
-        echo "valgrind is needed for scripts/callgrind.sh: install Debian's valgrind package" >&2
+        echo "$3: install Debian's $2 package" >&2
         exit 1
     fi
-fi
-if ! command -v chromium >/dev/null 2>&1; then
-    if [ "$(id -u)" -eq 0 ] && command -v apt-get >/dev/null 2>&1; then
-        apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null
-    else
-        echo "headless Chromium is needed: install Debian's chromium package" >&2
-        exit 1
-    fi
-fi
+}
+# valgrind for scripts/callgrind.sh; headless Chromium for the replay page's
+# test (tests/tests/report.rs).
+need_deb valgrind valgrind "valgrind is needed for scripts/callgrind.sh"
+need_deb chromium chromium "headless Chromium is needed"
 chromium --version
 
 step "cargo fmt --check"

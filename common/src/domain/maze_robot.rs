@@ -4,8 +4,8 @@
 //! rangefinders, four binary pie slices towards a goal, and continuous
 //! speed and turn outputs (no reflex).
 
-use super::geometry::{Point, WallGrid, ray_reading};
-use super::{Body, range_input};
+use super::geometry::{Point, WallGrid};
+use super::{Body, rangefinders};
 use crate::profile::{Profile, Scalar};
 
 /// Robot radius (section 3).
@@ -69,17 +69,14 @@ impl MazeRobot {
         goal: Point,
         inputs: &mut [P::Net],
     ) {
+        rangefinders(
+            body,
+            grid,
+            &self.angles,
+            (RANGE, RADIUS, RANGE_SCALE),
+            inputs,
+        );
         let p = body.pos();
-        let walls = grid.near(p);
-        if walls.is_empty() {
-            // No wall in reach: every ray reads its range, whatever its end.
-            inputs[..RANGEFINDERS].fill(range_input(RANGE, RADIUS, RANGE_SCALE));
-        } else {
-            for (i, &(dx, dy)) in body.ray_offsets(&self.angles, RANGE).iter().enumerate() {
-                let d = ray_reading(walls, p, (p.0 + dx, p.1 + dy), RANGE);
-                inputs[i] = range_input(d, RADIUS, RANGE_SCALE);
-            }
-        }
         let on = P::pie_slice(goal, p, body.h);
         for k in 0..PIE_SLICES {
             inputs[RANGEFINDERS + k] = if k == on { P::Net::ONE } else { P::Net::ZERO };

@@ -55,6 +55,31 @@ struct TrigMemo {
     rays: [(f64, f64); MAX_RANGEFINDERS],
 }
 
+/// Step 1's rangefinders, shared by both robots: each ray from the body at
+/// `angles` off its heading reads the nearest wall of `grid` within `range`,
+/// scaled by [`range_input`] into `inputs[..angles.len()]`. With no wall in
+/// reach every ray reads its range, whatever its end, so no sine or cosine
+/// is computed.
+#[inline(always)]
+pub fn rangefinders<N: Scalar>(
+    body: &mut Body,
+    grid: &WallGrid,
+    angles: &[f64],
+    (range, radius, scale): (f64, f64, f64),
+    inputs: &mut [N],
+) {
+    let p = body.pos();
+    let walls = grid.near(p);
+    if walls.is_empty() {
+        inputs[..angles.len()].fill(range_input(range, radius, scale));
+        return;
+    }
+    for (i, &(dx, dy)) in body.ray_offsets(angles, range).iter().enumerate() {
+        let d = geometry::ray_reading(walls, p, (p.0 + dx, p.1 + dy), range);
+        inputs[i] = range_input(d, radius, scale);
+    }
+}
+
 /// A robot's body: pose, speed and collision count.
 #[derive(Debug, Clone, Copy)]
 pub struct Body {

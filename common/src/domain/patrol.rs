@@ -4,8 +4,8 @@
 //! rangefinders, driven by a discrete choice of left, forward or right
 //! with a wall-avoiding reflex on forward.
 
-use super::geometry::{Point, Wall, WallGrid, ray_reading};
-use super::{Body, range_input};
+use super::geometry::{Point, Wall, WallGrid};
+use super::{Body, rangefinders};
 use crate::profile::{PatrolChoice, Profile, Scalar};
 
 /// Robot radius (section 2).
@@ -94,17 +94,13 @@ impl PatrolRobot {
     // Not inlined, so `scripts/callgrind.sh` can count sensing apart.
     #[inline(never)]
     pub fn sense<N: Scalar>(&self, body: &mut Body, inputs: &mut [N]) {
-        let p = body.pos();
-        let walls = plus_maze().near(p);
-        if walls.is_empty() {
-            // No wall in reach: every ray reads its range, whatever its end.
-            inputs[..RANGEFINDERS].fill(range_input(RANGE, RADIUS, RANGE_SCALE));
-            return;
-        }
-        for (i, &(dx, dy)) in body.ray_offsets(&self.angles, RANGE).iter().enumerate() {
-            let d = ray_reading(walls, p, (p.0 + dx, p.1 + dy), RANGE);
-            inputs[i] = range_input(d, RADIUS, RANGE_SCALE);
-        }
+        rangefinders(
+            body,
+            plus_maze(),
+            &self.angles,
+            (RANGE, RADIUS, RANGE_SCALE),
+            inputs,
+        );
     }
 
     /// Step 3: the discrete action from outputs [left, forward, right], with
