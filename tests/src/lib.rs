@@ -283,3 +283,62 @@ pub fn tail(path: &Path, lines: usize) -> String {
     let all: Vec<&str> = text.lines().collect();
     all[all.len().saturating_sub(lines)..].join("\n")
 }
+
+/// The body of a master's Prometheus `/metrics` page on 127.0.0.1:`port`
+/// (with the HTTP status line and headers, which no metric line matches).
+pub fn metrics_text(port: u16) -> String {
+    use std::io::{Read, Write};
+    let mut c = std::net::TcpStream::connect(("127.0.0.1", port)).expect("metrics endpoint");
+    c.write_all(b"GET /metrics HTTP/1.0\r\nHost: localhost\r\n\r\n")
+        .expect("metrics request");
+    let mut body = String::new();
+    c.read_to_string(&mut body).expect("metrics response");
+    body
+}
+
+/// The value of the sample `name` (with its labels, if any, as in
+/// `mbh_lease_rtt_seconds{quantile="0.99"}`) in a metrics page, if present.
+pub fn metric_value(text: &str, name: &str) -> Option<f64> {
+    text.lines()
+        .find(|l| l.starts_with(name) && l[name.len()..].starts_with(' '))
+        .and_then(|l| l.rsplit(' ').next())
+        .and_then(|v| v.parse().ok())
+}
+
+/// The `Hello` a worker opens its Work session with, written by hand so that
+/// a test can send a wrong fingerprint or protocol version.
+pub fn hello(
+    name: &str,
+    fingerprint: &str,
+    protocol_version: u32,
+) -> common::wire::v1::WorkerMessage {
+    use common::wire::v1;
+    v1::WorkerMessage {
+        body: Some(v1::worker_message::Body::Hello(v1::Hello {
+            protocol_version,
+            fingerprint: fingerprint.into(),
+            slots: 1,
+            name: name.into(),
+            code_version: "test".into(),
+        })),
+    }
+}
+
+/// `req` with `authorization: Bearer <token>`, or unchanged for no token.
+pub fn with_token<T>(mut req: tonic::Request<T>, token: Option<&str>) -> tonic::Request<T> {
+    if let Some(t) = token {
+        let value = format!("Bearer {t}")
+            .parse()
+            .expect("a token is ASCII metadata");
+        req.metadata_mut().insert("authorization", value);
+    }
+    req
+}
+
+/// The single integer that `sql` selects from a master's SQLite file.
+pub fn count(db: &Path, sql: &str) -> i64 {
+    let c = rusqlite::Connection::open_with_flags(db, rusqlite::OpenFlags::SQLITE_OPEN_READ_ONLY)
+        .expect("the master's database");
+    c.query_row(sql, [], |r| r.get::<_, i64>(0))
+        .unwrap_or_else(|e| panic!("{sql}: {e}"))
+}

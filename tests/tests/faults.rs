@@ -167,17 +167,9 @@ fn six_master_kills_one_inside_a_checkpoint_change_nothing() {
     );
 }
 
+/// A counter of the master's metrics page, 0 until it is first exported.
 fn metric(port: u16, name: &str) -> f64 {
-    use std::io::{Read, Write};
-    let mut c = std::net::TcpStream::connect(("127.0.0.1", port)).expect("metrics");
-    write!(c, "GET /metrics HTTP/1.0\r\nHost: x\r\n\r\n").unwrap();
-    let mut body = String::new();
-    c.read_to_string(&mut body).unwrap();
-    body.lines()
-        .find(|l| l.starts_with(name) && l[name.len()..].starts_with(' '))
-        .and_then(|l| l.rsplit(' ').next())
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(0.0)
+    metric_value(&metrics_text(port), name).unwrap_or(0.0)
 }
 
 #[test]

@@ -69,14 +69,6 @@ async fn channel(port: u16) -> tonic::transport::Channel {
         .unwrap()
 }
 
-fn with_token<T>(mut req: Request<T>, token: Option<&str>) -> Request<T> {
-    if let Some(t) = token {
-        req.metadata_mut()
-            .insert("authorization", format!("Bearer {t}").parse().unwrap());
-    }
-    req
-}
-
 /// A unary call with raw bytes.
 async fn unary(
     port: u16,
@@ -125,27 +117,21 @@ async fn session(
 }
 
 fn counts(db: &Path) -> (i64, i64, i64, i64) {
-    let c = rusqlite::Connection::open_with_flags(db, rusqlite::OpenFlags::SQLITE_OPEN_READ_ONLY)
-        .unwrap();
-    let q = |sql: &str| c.query_row(sql, [], |r| r.get::<_, i64>(0)).unwrap();
     (
-        q("SELECT count(*) FROM experiments"),
-        q("SELECT count(*) FROM runs"),
-        q("SELECT count(*) FROM runs WHERE state = 'cancelled'"),
-        q("SELECT count(*) FROM generations"),
+        count(db, "SELECT count(*) FROM experiments"),
+        count(db, "SELECT count(*) FROM runs"),
+        count(db, "SELECT count(*) FROM runs WHERE state = 'cancelled'"),
+        count(db, "SELECT count(*) FROM generations"),
     )
 }
 
-fn hello() -> Vec<u8> {
-    v1::WorkerMessage {
-        body: Some(v1::worker_message::Body::Hello(v1::Hello {
-            protocol_version: PROTOCOL_VERSION,
-            fingerprint: common::fingerprint::fingerprint(),
-            slots: 1,
-            name: "hostile".into(),
-            code_version: "test".into(),
-        })),
-    }
+/// A valid `Hello`, as bytes.
+fn hello_bytes() -> Vec<u8> {
+    hello(
+        "hostile",
+        &common::fingerprint::fingerprint(),
+        PROTOCOL_VERSION,
+    )
     .encode_to_vec()
 }
 
@@ -226,7 +212,7 @@ fn hostile_input_is_refused_and_changes_nothing() {
             }
         }
         for t in [None, Some("wrong-token")] {
-            let e = session(port, hello(), t).await.unwrap_err();
+            let e = session(port, hello_bytes(), t).await.unwrap_err();
             assert_eq!(e.code(), Code::Unauthenticated, "Session with {t:?}");
             tried += 1;
         }
@@ -279,9 +265,13 @@ fn hostile_input_is_refused_and_changes_nothing() {
         // Duplicate results: the second copy of a result is stale (ignored).
         let mut c = v1::work_client::WorkClient::new(channel(port).await);
         let (tx, rx) = tokio::sync::mpsc::channel(8);
-        tx.send(v1::WorkerMessage::decode(hello().as_slice()).unwrap())
-            .await
-            .unwrap();
+        tx.send(hello(
+            "hostile",
+            &common::fingerprint::fingerprint(),
+            PROTOCOL_VERSION,
+        ))
+        .await
+        .unwrap();
         let req = with_token(
             Request::new(tokio_stream::wrappers::ReceiverStream::new(rx)),
             Some(TOKEN),

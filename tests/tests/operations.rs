@@ -2,7 +2,6 @@
 //! workers, experiments), SIGTERM for workers and the master, TLS, metrics
 //! and online backup, each with real processes.
 
-use std::io::{Read, Write};
 use std::path::Path;
 use std::time::Duration;
 
@@ -209,15 +208,6 @@ fn tls_serves_tls_clients_and_refuses_plaintext() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
 
-fn http_get(port: u16) -> String {
-    let mut s = std::net::TcpStream::connect(("127.0.0.1", port)).unwrap();
-    s.write_all(b"GET /metrics HTTP/1.1\r\nHost: localhost\r\nConnection: close\r\n\r\n")
-        .unwrap();
-    let mut body = String::new();
-    s.read_to_string(&mut body).unwrap();
-    body
-}
-
 #[test]
 fn metrics_and_online_backup() {
     let dir = TempDir::new("metrics");
@@ -233,9 +223,9 @@ fn metrics_and_online_backup() {
     });
     // The gauges are refreshed periodically: wait for the worker to show.
     wait_until(Duration::from_secs(30), "mbh_workers 1", || {
-        http_get(mport).contains("mbh_workers 1")
+        metrics_text(mport).contains("mbh_workers 1")
     });
-    let text = http_get(mport);
+    let text = metrics_text(mport);
     for m in [
         "mbh_evaluations_total",
         "mbh_robot_steps_total",

@@ -204,16 +204,6 @@ fn wm(body: v1::worker_message::Body) -> v1::WorkerMessage {
     v1::WorkerMessage { body: Some(body) }
 }
 
-fn hello(fingerprint: &str, version: u32) -> v1::WorkerMessage {
-    wm(v1::worker_message::Body::Hello(v1::Hello {
-        protocol_version: version,
-        fingerprint: fingerprint.into(),
-        slots: 1,
-        name: "raw".into(),
-        code_version: "test".into(),
-    }))
-}
-
 async fn raw_session(
     port: u16,
     first: v1::WorkerMessage,
@@ -224,11 +214,7 @@ async fn raw_session(
         .unwrap();
     let (tx, rx) = mpsc::channel(16);
     tx.send(first).await.unwrap();
-    let mut req = Request::new(ReceiverStream::new(rx));
-    if let Some(t) = token {
-        req.metadata_mut()
-            .insert("authorization", format!("Bearer {t}").parse().unwrap());
-    }
+    let req = with_token(Request::new(ReceiverStream::new(rx)), token);
     let mut stream = c.session(req).await?.into_inner();
     match stream.message().await? {
         Some(v1::MasterMessage {
@@ -253,13 +239,10 @@ async fn next_assign(w: &mut RawWorker) -> v1::Assign {
 }
 
 fn counts(db: &Path) -> (i64, i64, i64) {
-    let c = rusqlite::Connection::open_with_flags(db, rusqlite::OpenFlags::SQLITE_OPEN_READ_ONLY)
-        .unwrap();
-    let q = |sql: &str| c.query_row(sql, [], |r| r.get::<_, i64>(0)).unwrap();
     (
-        q("SELECT count(*) FROM experiments"),
-        q("SELECT count(*) FROM runs"),
-        q("SELECT count(*) FROM generations"),
+        count(db, "SELECT count(*) FROM experiments"),
+        count(db, "SELECT count(*) FROM runs"),
+        count(db, "SELECT count(*) FROM generations"),
     )
 }
 
@@ -365,24 +348,24 @@ fn bad_inputs_get_the_right_status_and_change_nothing() {
     let rt = tokio::runtime::Runtime::new().unwrap();
     rt.block_on(async {
         let fp = common::fingerprint::fingerprint();
-        let e = raw_session(port, hello(&fp, PROTOCOL_VERSION), None)
+        let e = raw_session(port, hello("raw", &fp, PROTOCOL_VERSION), None)
             .await
             .err()
             .expect("no token");
         assert_eq!(e.code(), Code::Unauthenticated);
-        let e = raw_session(port, hello(&fp, PROTOCOL_VERSION), Some("wrong"))
+        let e = raw_session(port, hello("raw", &fp, PROTOCOL_VERSION), Some("wrong"))
             .await
             .err()
             .expect("wrong token");
         assert_eq!(e.code(), Code::Unauthenticated);
         let t = Some("s3cret-token");
-        let e = raw_session(port, hello(&fp, PROTOCOL_VERSION + 1), t)
+        let e = raw_session(port, hello("raw", &fp, PROTOCOL_VERSION + 1), t)
             .await
             .err()
             .expect("wrong protocol");
         assert_eq!(e.code(), Code::FailedPrecondition);
         assert!(e.message().contains("protocol_version"), "{}", e.message());
-        let e = raw_session(port, hello("0000000000000000", PROTOCOL_VERSION), t)
+        let e = raw_session(port, hello("raw", "0000000000000000", PROTOCOL_VERSION), t)
             .await
             .err()
             .expect("wrong fingerprint");
@@ -398,7 +381,7 @@ fn bad_inputs_get_the_right_status_and_change_nothing() {
         assert_eq!(e.code(), Code::InvalidArgument);
 
         // A real session: a stale lease's result is ignored, the session goes on.
-        let mut w = raw_session(port, hello(&fp, PROTOCOL_VERSION), t)
+        let mut w = raw_session(port, hello("raw", &fp, PROTOCOL_VERSION), t)
             .await
             .unwrap();
         let a = next_assign(&mut w).await;
@@ -432,7 +415,7 @@ fn bad_inputs_get_the_right_status_and_change_nothing() {
         assert!(end.message().contains("fitness NaN"), "{}", end.message());
 
         // The wrong number of evaluations: INVALID_ARGUMENT.
-        let mut w = raw_session(port, hello(&fp, PROTOCOL_VERSION), t)
+        let mut w = raw_session(port, hello("raw", &fp, PROTOCOL_VERSION), t)
             .await
             .unwrap();
         let a = next_assign(&mut w).await;
