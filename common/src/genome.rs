@@ -160,6 +160,26 @@ pub struct GenomeLimits {
     pub max_links: usize,
 }
 
+impl GenomeLimits {
+    /// Refuses a genome of `neurons` neurons and `links` links beyond these
+    /// limits; checked before anything is built from untrusted input.
+    pub fn check(&self, neurons: usize, links: usize) -> Result<(), GenomeError> {
+        if neurons > self.max_neurons {
+            return Err(GenomeError::TooManyNeurons {
+                count: neurons,
+                limit: self.max_neurons,
+            });
+        }
+        if links > self.max_links {
+            return Err(GenomeError::TooManyLinks {
+                count: links,
+                limit: self.max_links,
+            });
+        }
+        Ok(())
+    }
+}
+
 impl Default for GenomeLimits {
     fn default() -> Self {
         // Paper runs end with tens of neurons and at most a few hundred links;
@@ -354,18 +374,7 @@ impl Genome {
     }
 
     fn from_json_form(raw: GenomeJson, limits: &GenomeLimits) -> Result<Genome, GenomeError> {
-        if raw.neurons.len() > limits.max_neurons {
-            return Err(GenomeError::TooManyNeurons {
-                count: raw.neurons.len(),
-                limit: limits.max_neurons,
-            });
-        }
-        if raw.links.len() > limits.max_links {
-            return Err(GenomeError::TooManyLinks {
-                count: raw.links.len(),
-                limit: limits.max_links,
-            });
-        }
+        limits.check(raw.neurons.len(), raw.links.len())?;
         let preference = raw.neurons.iter().any(|n| n.role == Some(Role::Preference));
         let neurons: Vec<Neuron> = raw
             .neurons
@@ -429,18 +438,7 @@ impl Genome {
     }
 
     fn check_structure(&self, limits: &GenomeLimits) -> Result<(), GenomeError> {
-        if self.neurons.len() > limits.max_neurons {
-            return Err(GenomeError::TooManyNeurons {
-                count: self.neurons.len(),
-                limit: limits.max_neurons,
-            });
-        }
-        if self.links.len() > limits.max_links {
-            return Err(GenomeError::TooManyLinks {
-                count: self.links.len(),
-                limit: limits.max_links,
-            });
-        }
+        limits.check(self.neurons.len(), self.links.len())?;
         let mut kinds: HashMap<u32, NeuronKind> =
             HashMap::with_capacity_and_hasher(self.neurons.len(), Default::default());
         for n in &self.neurons {

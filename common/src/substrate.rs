@@ -194,45 +194,23 @@ impl<N: Scalar> Decoder<N> {
             x2: t.0,
             y2: t.1,
         };
-        let bias_point = |t: (N, N)| point((N::ZERO, N::ZERO), t);
-        let mut plan = Vec::new();
-        // Hidden targets: inputs, then hidden (self-links included).
-        for &t in &layout.hidden {
-            plan.push(TargetPlan {
-                bias_point: bias_point(t),
-                links: sources
-                    .iter()
-                    .enumerate()
-                    .map(|(i, &s)| (i, point(s, t)))
-                    .collect(),
-                preference: false,
-            });
-        }
-        // Outputs: hidden only.
-        for &t in &layout.outputs {
-            plan.push(TargetPlan {
-                bias_point: bias_point(t),
-                links: sources
-                    .iter()
-                    .enumerate()
-                    .skip(n_in)
-                    .map(|(i, &s)| (i, point(s, t)))
-                    .collect(),
-                preference: false,
-            });
-        }
-        // Preference: inputs and hidden, weights from P.
-        if let Some(t) = layout.preference {
-            plan.push(TargetPlan {
-                bias_point: bias_point(t),
-                links: sources
-                    .iter()
-                    .enumerate()
-                    .map(|(i, &s)| (i, point(s, t)))
-                    .collect(),
-                preference: true,
-            });
-        }
+        // A target's links come from `sources[first..]`.
+        let target = |t: (N, N), first: usize, preference: bool| TargetPlan {
+            bias_point: point((N::ZERO, N::ZERO), t),
+            links: sources
+                .iter()
+                .enumerate()
+                .skip(first)
+                .map(|(i, &s)| (i, point(s, t)))
+                .collect(),
+            preference,
+        };
+        // Hidden targets: inputs, then hidden (self-links included); outputs:
+        // hidden only; the preference neuron: inputs and hidden, weights from P.
+        let mut plan: Vec<TargetPlan<N>> = Vec::new();
+        plan.extend(layout.hidden.iter().map(|&t| target(t, 0, false)));
+        plan.extend(layout.outputs.iter().map(|&t| target(t, n_in, false)));
+        plan.extend(layout.preference.map(|t| target(t, 0, true)));
         let queries: usize = plan.iter().map(|t| 1 + t.links.len()).sum();
         let results = vec![N::ZERO; queries * cppn.outputs()];
         // Output j of module j / k has role j % k: W, B, then P.

@@ -168,18 +168,7 @@ pub fn genome_from_wire(
     limits: &GenomeLimits,
 ) -> Result<CoreGenome, GenomeError> {
     use genome::{Activation as A, InputName as I, NeuronKind as K};
-    if w.neurons.len() > limits.max_neurons {
-        return Err(GenomeError::TooManyNeurons {
-            count: w.neurons.len(),
-            limit: limits.max_neurons,
-        });
-    }
-    if w.links.len() > limits.max_links {
-        return Err(GenomeError::TooManyLinks {
-            count: w.links.len(),
-            limit: limits.max_links,
-        });
-    }
+    limits.check(w.neurons.len(), w.links.len())?;
     let mut neurons = Vec::with_capacity(w.neurons.len());
     for n in &w.neurons {
         let bad = |problem: &str| GenomeError::BadNeuron {

@@ -112,6 +112,40 @@ fn bad_wire_genomes_and_enums_are_errors() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("not finite"), "{e}");
+    // The size limits hold on the wire as in JSON, before anything is built.
+    let w = genome_to_wire(&g);
+    let (neurons, links) = (w.neurons.len(), w.links.len());
+    let tight = GenomeLimits {
+        max_neurons: neurons - 1,
+        max_links: links,
+    };
+    assert_eq!(
+        genome_from_wire(&w, Method::OneModule, &tight)
+            .unwrap_err()
+            .to_string(),
+        format!(
+            "genome has {neurons} neurons, more than the limit of {}",
+            neurons - 1
+        )
+    );
+    let tight = GenomeLimits {
+        max_neurons: neurons,
+        max_links: links - 1,
+    };
+    assert_eq!(
+        genome_from_wire(&w, Method::OneModule, &tight)
+            .unwrap_err()
+            .to_string(),
+        format!(
+            "genome has {links} links, more than the limit of {}",
+            links - 1
+        )
+    );
+    let exact = GenomeLimits {
+        max_neurons: neurons,
+        max_links: links,
+    };
+    assert!(genome_from_wire(&w, Method::OneModule, &exact).is_ok());
     assert!(wire::domain_from_wire(0, "domain").is_err());
     assert_eq!(
         wire::method_from_wire(9, "method").unwrap_err().to_string(),
