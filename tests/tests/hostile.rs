@@ -125,14 +125,13 @@ fn counts(db: &Path) -> (i64, i64, i64, i64) {
     )
 }
 
-/// A valid `Hello`, as bytes.
-fn hello_bytes() -> Vec<u8> {
+/// A `Hello` the master accepts (with the right token).
+fn valid_hello() -> v1::WorkerMessage {
     hello(
         "hostile",
         &common::fingerprint::fingerprint(),
         PROTOCOL_VERSION,
     )
-    .encode_to_vec()
 }
 
 /// Bytes that are not a protobuf message: a field with wire type 7 (no such
@@ -212,7 +211,9 @@ fn hostile_input_is_refused_and_changes_nothing() {
             }
         }
         for t in [None, Some("wrong-token")] {
-            let e = session(port, hello_bytes(), t).await.unwrap_err();
+            let e = session(port, valid_hello().encode_to_vec(), t)
+                .await
+                .unwrap_err();
             assert_eq!(e.code(), Code::Unauthenticated, "Session with {t:?}");
             tried += 1;
         }
@@ -265,13 +266,7 @@ fn hostile_input_is_refused_and_changes_nothing() {
         // Duplicate results: the second copy of a result is stale (ignored).
         let mut c = v1::work_client::WorkClient::new(channel(port).await);
         let (tx, rx) = tokio::sync::mpsc::channel(8);
-        tx.send(hello(
-            "hostile",
-            &common::fingerprint::fingerprint(),
-            PROTOCOL_VERSION,
-        ))
-        .await
-        .unwrap();
+        tx.send(valid_hello()).await.unwrap();
         let req = with_token(
             Request::new(tokio_stream::wrappers::ReceiverStream::new(rx)),
             Some(TOKEN),
