@@ -4,8 +4,8 @@
 //! queried over the domain's [`substrate`] to decode one [`brain`] per
 //! module (sharing every query across modules), and run through one of the
 //! four [`domain`]s under a fidelity [`profile`]; [`evaluate`] ties it
-//! together. Apart from the generated [`wire`] code this crate has no
-//! networking and no async: it is pure, deterministic code.
+//! together. This crate does no I/O, no networking and no async: it is
+//! pure, deterministic code (the wire contract is the `proto` crate).
 //!
 //! ```
 //! use common::{Domain, Method, ProfileKind, evaluate::evaluate, sample::initial_genome};
@@ -27,8 +27,6 @@ pub mod rng;
 pub mod sample;
 pub mod scene;
 pub mod scripted;
-pub mod stdout;
 pub mod substrate;
-pub mod wire;
 
 pub use names::{Arbitration, Domain, Method, ProfileKind, UnknownName};

@@ -4,7 +4,7 @@
 //! `cargo run --manifest-path fuzz/Cargo.toml --example seeds`.
 
 use common::genome::{Genome, GenomeLimits};
-use common::wire::{self, v1};
+use proto::v1;
 use prost::Message;
 
 fn main() {
@@ -13,11 +13,11 @@ fn main() {
     let golden = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../common/tests/golden");
     let genome = |f: &str| {
         let text = std::fs::read_to_string(golden.join(f)).expect("golden genome");
-        wire::genome_to_wire(&Genome::from_json(&text, &GenomeLimits::default()).expect("valid"))
+        proto::genome_to_wire(&Genome::from_json(&text, &GenomeLimits::default()).expect("valid"))
     };
     let hello = v1::WorkerMessage {
         body: Some(v1::worker_message::Body::Hello(v1::Hello {
-            protocol_version: wire::PROTOCOL_VERSION,
+            protocol_version: proto::PROTOCOL_VERSION,
             fingerprint: common::fingerprint::fingerprint(),
             slots: 2,
             name: "seed".into(),

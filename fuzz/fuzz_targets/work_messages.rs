@@ -5,7 +5,7 @@
 #![no_main]
 
 use common::genome::GenomeLimits;
-use common::wire::{self, v1};
+use proto::v1;
 use libfuzzer_sys::fuzz_target;
 use prost::Message;
 
@@ -17,11 +17,11 @@ fuzz_target!(|data: &[u8]| {
         body: Some(v1::master_message::Body::Assign(a)),
     }) = v1::MasterMessage::decode(data)
     {
-        let Ok(method) = wire::method_from_wire(a.method, "method") else { return };
-        let _ = wire::domain_from_wire(a.domain, "domain");
-        let _ = wire::profile_from_wire(a.profile, "profile");
+        let Ok(method) = proto::method_from_wire(a.method, "method") else { return };
+        let _ = proto::domain_from_wire(a.domain, "domain");
+        let _ = proto::profile_from_wire(a.profile, "profile");
         for g in &a.genomes {
-            let _ = wire::genome_from_wire(g, method, &GenomeLimits::default());
+            let _ = proto::genome_from_wire(g, method, &GenomeLimits::default());
         }
     }
 });

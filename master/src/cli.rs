@@ -9,10 +9,10 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
 use clap::{Args, Parser, Subcommand, ValueEnum};
-use common::wire::v1;
 use common::{Domain, Method, ProfileKind};
-use common::{out, outln};
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
+use proto::v1;
+use proto::{out, outln};
 use tokio::net::TcpListener;
 use tonic::service::Interceptor;
 use tonic::transport::{Certificate, Channel, ClientTlsConfig, Endpoint};
@@ -134,9 +134,9 @@ async fn stored_champion(
                 .into_inner();
             Ok((
                 champion.genome_json,
-                common::wire::domain_from_wire(spec.domain, "domain")?,
-                common::wire::method_from_wire(spec.method, "method")?,
-                common::wire::profile_from_wire(spec.profile, "profile")?,
+                proto::domain_from_wire(spec.domain, "domain")?,
+                proto::method_from_wire(spec.method, "method")?,
+                proto::profile_from_wire(spec.profile, "profile")?,
                 champion.generation,
             ))
         }
@@ -422,10 +422,8 @@ fn status_error(s: tonic::Status) -> anyhow::Error {
 }
 
 fn names(spec: &v1::RunSpec) -> (String, String) {
-    let d =
-        common::wire::domain_from_wire(spec.domain, "domain").map_or("?".into(), |d| d.to_string());
-    let m =
-        common::wire::method_from_wire(spec.method, "method").map_or("?".into(), |m| m.to_string());
+    let d = proto::domain_from_wire(spec.domain, "domain").map_or("?".into(), |d| d.to_string());
+    let m = proto::method_from_wire(spec.method, "method").map_or("?".into(), |m| m.to_string());
     (d, m)
 }
 
@@ -1008,8 +1006,8 @@ async fn standalone(
         let (id, last, solved) = w.await??;
         let last = last.with_context(|| format!("run {id} ended without a generation"))?;
         let (d, m) = (
-            common::wire::domain_from_wire(r.domain, "domain")?,
-            common::wire::method_from_wire(r.method, "method")?,
+            proto::domain_from_wire(r.domain, "domain")?,
+            proto::method_from_wire(r.method, "method")?,
         );
         summaries.push(RunSummary {
             run: id,

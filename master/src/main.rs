@@ -35,7 +35,7 @@ fn main() -> ExitCode {
     match rt.block_on(master::cli::main(cli)) {
         Ok(()) => ExitCode::SUCCESS,
         // Output into a closed pipe (`| head`) ends the command quietly.
-        Err(e) if common::stdout::is_broken_pipe(e.as_ref()) => ExitCode::SUCCESS,
+        Err(e) if proto::process::is_broken_pipe(e.as_ref()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
             ExitCode::FAILURE

@@ -276,7 +276,7 @@ impl Run {
         out.extend_from_slice(&(header.len() as u32).to_le_bytes());
         out.extend_from_slice(&header);
         for i in &self.population.individuals {
-            common::wire::genome_to_wire(&i.genome)
+            proto::genome_to_wire(&i.genome)
                 .encode_length_delimited(&mut out)
                 .expect("a Vec grows as needed");
         }
@@ -335,9 +335,9 @@ impl Run {
         let mut decoded = Vec::with_capacity(header.population.individuals.len());
         for k in 0..header.population.individuals.len() {
             use prost::Message;
-            let w = common::wire::v1::Genome::decode_length_delimited(&mut genomes)
+            let w = proto::v1::Genome::decode_length_delimited(&mut genomes)
                 .map_err(|e| data(format!("genome {k}: {e}")))?;
-            let g = common::wire::genome_from_wire(&w, header.method, &limits)
+            let g = proto::genome_from_wire(&w, header.method, &limits)
                 .map_err(|e| data(format!("genome {k}: {e}")))?;
             decoded.push(g);
         }

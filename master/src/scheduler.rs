@@ -14,8 +14,8 @@ use std::collections::{BTreeMap, BTreeSet, HashMap, VecDeque};
 use std::time::{Duration, Instant};
 
 use common::evaluate::MIN_FITNESS;
-use common::wire::{self, v1};
 use common::{Domain, Method, ProfileKind};
+use proto::v1;
 use tokio::sync::mpsc;
 
 use crate::neat::population::EvalResult;
@@ -211,7 +211,7 @@ impl Scheduler {
         slot.genomes = run
             .pending()
             .into_iter()
-            .map(|(_, g)| wire::genome_to_wire(g))
+            .map(|(_, g)| proto::genome_to_wire(g))
             .collect();
         let n = slot.genomes.len();
         slot.generation = run.generation() + 1;

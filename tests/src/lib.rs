@@ -307,12 +307,8 @@ pub fn metric_value(text: &str, name: &str) -> Option<f64> {
 
 /// The `Hello` a worker opens its Work session with, written by hand so that
 /// a test can send a wrong fingerprint or protocol version.
-pub fn hello(
-    name: &str,
-    fingerprint: &str,
-    protocol_version: u32,
-) -> common::wire::v1::WorkerMessage {
-    use common::wire::v1;
+pub fn hello(name: &str, fingerprint: &str, protocol_version: u32) -> proto::v1::WorkerMessage {
+    use proto::v1;
     v1::WorkerMessage {
         body: Some(v1::worker_message::Body::Hello(v1::Hello {
             protocol_version,

@@ -7,9 +7,9 @@
 use std::path::Path;
 use std::time::Duration;
 
-use common::wire::{PROTOCOL_VERSION, v1};
 use e2e::*;
 use prost::Message;
+use proto::{PROTOCOL_VERSION, v1};
 use tonic::codec::{Codec, DecodeBuf, Decoder, EncodeBuf, Encoder};
 use tonic::codegen::http::uri::PathAndQuery;
 use tonic::{Code, Request, Status};

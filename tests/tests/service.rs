@@ -6,8 +6,8 @@
 use std::path::Path;
 use std::time::Duration;
 
-use common::wire::{PROTOCOL_VERSION, v1};
 use e2e::*;
+use proto::{PROTOCOL_VERSION, v1};
 use tokio::sync::mpsc;
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Code, Request};

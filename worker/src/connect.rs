@@ -16,7 +16,7 @@ use std::time::{Duration, Instant};
 
 use common::evaluate::evaluate;
 use common::genome::GenomeLimits;
-use common::wire::{self, PROTOCOL_VERSION, v1};
+use proto::{PROTOCOL_VERSION, v1};
 use tokio::sync::{mpsc, watch};
 use tokio_stream::StreamExt;
 use tokio_stream::wrappers::ReceiverStream;
@@ -97,7 +97,7 @@ impl Pool {
                             _ => return,
                         };
                         let t = Instant::now();
-                        let outcome = wire::genome_from_wire(
+                        let outcome = proto::genome_from_wire(
                             &job.genome,
                             job.method,
                             &GenomeLimits::default(),
@@ -107,7 +107,7 @@ impl Pool {
                             evaluate(&g, job.domain, job.method, job.profile, false)
                                 .map_err(|e| e.to_string())
                         })
-                        .map(|e| wire::evaluation_to_wire(&e));
+                        .map(|e| proto::evaluation_to_wire(&e));
                         let micros = t.elapsed().as_micros() as u64;
                         if done
                             .send(Done {
@@ -378,10 +378,10 @@ fn accept(
 ) -> Result<Option<v1::WorkerMessage>, String> {
     let n = a.genomes.len();
     let parsed = (|| {
-        Ok::<_, wire::BadEnum>((
-            wire::domain_from_wire(a.domain, "Assign.domain")?,
-            wire::method_from_wire(a.method, "Assign.method")?,
-            wire::profile_from_wire(a.profile, "Assign.profile")?,
+        Ok::<_, proto::BadEnum>((
+            proto::domain_from_wire(a.domain, "Assign.domain")?,
+            proto::method_from_wire(a.method, "Assign.method")?,
+            proto::profile_from_wire(a.profile, "Assign.profile")?,
         ))
     })();
     let (domain, method, profile) = match parsed {

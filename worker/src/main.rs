@@ -5,7 +5,8 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::{Parser, Subcommand};
-use common::{Domain, Method, ProfileKind, out, outln};
+use common::{Domain, Method, ProfileKind};
+use proto::{out, outln};
 
 #[derive(Parser)]
 #[command(
@@ -99,7 +100,7 @@ fn main() -> ExitCode {
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         // Output into a closed pipe (`| head`) ends the command quietly.
-        Err(e) if common::stdout::is_broken_pipe(e.as_ref()) => ExitCode::SUCCESS,
+        Err(e) if proto::process::is_broken_pipe(e.as_ref()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
             ExitCode::FAILURE

@@ -2,8 +2,8 @@
 //! or from a serving master: one type for both, so the report, the export
 //! and the replay cannot disagree about what was stored.
 
-use common::wire::v1;
 use common::{Domain, Method, ProfileKind};
+use proto::v1;
 use serde::Serialize;
 
 use crate::experiment::ExperimentSpec;
@@ -214,9 +214,9 @@ impl ExperimentData {
             let rs = st
                 .spec
                 .ok_or_else(|| LoadError::Wire("a run status without its spec".into()))?;
-            let domain = common::wire::domain_from_wire(rs.domain, "domain")
+            let domain = proto::domain_from_wire(rs.domain, "domain")
                 .map_err(|e| LoadError::Wire(e.to_string()))?;
-            let method = common::wire::method_from_wire(rs.method, "method")
+            let method = proto::method_from_wire(rs.method, "method")
                 .map_err(|e| LoadError::Wire(e.to_string()))?;
             let mut history = Vec::new();
             if st.generation > 0 {

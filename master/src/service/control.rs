@@ -9,7 +9,7 @@ use std::pin::Pin;
 use std::sync::Arc;
 
 use common::genome::{Genome, GenomeLimits};
-use common::wire::{self, v1};
+use proto::v1;
 use tokio_stream::Stream;
 use tonic::{Request, Response, Status};
 
@@ -227,10 +227,10 @@ impl v1::control_server::Control for ControlService {
     ) -> Result<Response<v1::ListRunsResponse>, Status> {
         let r = req.into_inner();
         let domain = (r.domain != 0)
-            .then(|| wire::domain_from_wire(r.domain, "domain"))
+            .then(|| proto::domain_from_wire(r.domain, "domain"))
             .transpose();
         let method = (r.method != 0)
-            .then(|| wire::method_from_wire(r.method, "method"))
+            .then(|| proto::method_from_wire(r.method, "method"))
             .transpose();
         let (domain, method) = (
             domain.map_err(|e| Status::invalid_argument(e.to_string()))?,
@@ -366,7 +366,7 @@ impl v1::control_server::Control for ControlService {
             run_id: id,
             generation,
             genome_json,
-            evaluation: Some(wire::evaluation_to_wire(&evaluation)),
+            evaluation: Some(proto::evaluation_to_wire(&evaluation)),
         }))
     }
 

@@ -6,14 +6,14 @@ use std::collections::BTreeSet;
 
 use common::genome::GenomeLimits;
 use common::sample::sample_genome;
-use common::wire::{self, FILE_DESCRIPTOR_SET, genome_from_wire, genome_to_wire};
 use common::{Domain, Method};
 use prost::Message;
 use prost_types::FileDescriptorSet;
+use proto::{FILE_DESCRIPTOR_SET, genome_from_wire, genome_to_wire};
 
 /// Every `service`, `rpc` and `message` declared in the .proto sources, read as text.
 fn declared() -> (BTreeSet<String>, BTreeSet<String>, BTreeSet<String>) {
-    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../proto/mbhyperneat/v1");
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/mbhyperneat/v1");
     let (mut services, mut methods, mut messages) =
         (BTreeSet::new(), BTreeSet::new(), BTreeSet::new());
     let mut service = String::new();
@@ -91,7 +91,7 @@ fn genomes_survive_the_wire_form() {
             let g = sample_genome(d, m, 8, 2);
             let w = genome_to_wire(&g);
             let bytes = w.encode_to_vec();
-            let back = wire::v1::Genome::decode(bytes.as_slice()).unwrap();
+            let back = proto::v1::Genome::decode(bytes.as_slice()).unwrap();
             assert_eq!(
                 genome_from_wire(&back, m, &GenomeLimits::default()).unwrap(),
                 g
@@ -146,18 +146,20 @@ fn bad_wire_genomes_and_enums_are_errors() {
         max_links: links,
     };
     assert!(genome_from_wire(&w, Method::OneModule, &exact).is_ok());
-    assert!(wire::domain_from_wire(0, "domain").is_err());
+    assert!(proto::domain_from_wire(0, "domain").is_err());
     assert_eq!(
-        wire::method_from_wire(9, "method").unwrap_err().to_string(),
+        proto::method_from_wire(9, "method")
+            .unwrap_err()
+            .to_string(),
         "method: 9 is not a valid method"
     );
     assert_eq!(
-        wire::profile_from_wire(2, "profile").unwrap(),
+        proto::profile_from_wire(2, "profile").unwrap(),
         common::ProfileKind::Original
     );
     // Garbage bytes never panic the decoder.
     for n in 0..64u8 {
         let bytes: Vec<u8> = (0..n).map(|i| i.wrapping_mul(37).wrapping_add(n)).collect();
-        let _ = wire::v1::WorkerMessage::decode(bytes.as_slice());
+        let _ = proto::v1::WorkerMessage::decode(bytes.as_slice());
     }
 }

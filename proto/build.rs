@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let proto_root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../proto");
+    let proto_root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
     let files = ["common.proto", "work.proto", "control.proto"]
         .map(|f| proto_root.join("mbhyperneat/v1").join(f));
     for f in &files {

@@ -1,24 +1,14 @@
-//! The generated wire contract (proto/mbhyperneat/v1) and conversions to the core types.
+//! The one place where the evaluation core's types (`common`) and wire messages turn into each other.
 //!
-//! The only module of `common` that touches tonic. The encoded descriptor
-//! set is exported for the master's reflection service.
+//! Every conversion that reads the wire checks what it reads: an enum value
+//! that names nothing is a [`BadEnum`] naming its field, and a genome is
+//! held to the same [`GenomeLimits`] and structure checks as genome JSON.
 
-use crate::evaluate::Evaluation as CoreEvaluation;
-use crate::genome::{self, Genome as CoreGenome, GenomeError, GenomeLimits};
-use crate::names::{Domain, Method, ProfileKind};
+use common::evaluate::Evaluation as CoreEvaluation;
+use common::genome::{self, Genome as CoreGenome, GenomeError, GenomeLimits};
+use common::{Domain, Method, ProfileKind};
 
-/// Generated messages and services of package `mbhyperneat.v1`.
-#[allow(missing_docs, clippy::all, clippy::pedantic)]
-pub mod v1 {
-    tonic::include_proto!("mbhyperneat.v1");
-}
-
-/// The encoded `FileDescriptorSet` of every proto file.
-pub const FILE_DESCRIPTOR_SET: &[u8] =
-    include_bytes!(concat!(env!("OUT_DIR"), "/mbhyperneat_descriptor.bin"));
-
-/// The protocol version workers and master must share (Hello).
-pub const PROTOCOL_VERSION: u32 = 1;
+use crate::v1;
 
 impl From<Domain> for v1::Domain {
     fn from(d: Domain) -> Self {

@@ -1,0 +1,187 @@
+//! How a client reaches the master: the endpoint with its timeouts and keepalives, TLS, and the bearer token.
+//!
+//! Both `worker connect` and the `master` client subcommands (and the
+//! standalone mode's in-process clients) build their channel here, so a
+//! token file means the same thing and a silently dead connection is found
+//! the same way everywhere.
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use tonic::metadata::{Ascii, MetadataValue};
+use tonic::service::Interceptor;
+use tonic::transport::{Certificate, Channel, ClientTlsConfig, Endpoint};
+
+/// Largest message a client decodes (a champion genome, a run's history).
+pub const MAX_CLIENT_MESSAGE_BYTES: usize = 64 << 20;
+
+/// How long a connection attempt may take.
+const CONNECT_TIMEOUT: Duration = Duration::from_secs(5);
+/// HTTP/2 keepalive ping interval: finds a connection that died silently (a cut network).
+const KEEPALIVE_INTERVAL: Duration = Duration::from_secs(5);
+/// How long a keepalive ping may go unanswered before the connection is dropped.
+const KEEPALIVE_TIMEOUT: Duration = Duration::from_secs(10);
+
+/// Why a client could not be set up or connected.
+#[derive(Debug, thiserror::Error)]
+pub enum TransportError {
+    /// The address is not a URL tonic accepts.
+    #[error("bad master address {url}: {reason}")]
+    BadUrl {
+        /// The address given.
+        url: String,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// A file (token, CA certificate) could not be read.
+    #[error("cannot read {what} {}: {source}", path.display())]
+    Read {
+        /// What the file is for.
+        what: &'static str,
+        /// Its path.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// A token file that holds no usable token.
+    #[error("token file {}: {problem}", path.display())]
+    BadToken {
+        /// Its path.
+        path: PathBuf,
+        /// What is wrong with it.
+        problem: &'static str,
+    },
+    /// A token that cannot travel in an HTTP header (not visible ASCII).
+    #[error("the token is not a valid header value")]
+    TokenNotHeader,
+    /// TLS could not be configured.
+    #[error("TLS: {0}")]
+    Tls(String),
+    /// The master could not be reached.
+    #[error("cannot connect to the master at {url}: {reason}")]
+    Connect {
+        /// The address.
+        url: String,
+        /// tonic's error and its cause.
+        reason: String,
+    },
+}
+
+/// Reads a bearer token file: its content without surrounding whitespace,
+/// refused when empty or holding spaces or control characters (a token
+/// travels in an HTTP header).
+pub fn read_token(path: &Path) -> Result<String, TransportError> {
+    let text = std::fs::read_to_string(path).map_err(|source| TransportError::Read {
+        what: "token file",
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let token = text.trim();
+    let bad = |problem| TransportError::BadToken {
+        path: path.to_path_buf(),
+        problem,
+    };
+    if token.is_empty() {
+        return Err(bad("it is empty"));
+    }
+    if token.chars().any(|c| c.is_control() || c == ' ') {
+        return Err(bad("it holds spaces or control characters"));
+    }
+    Ok(token.to_string())
+}
+
+/// Adds `authorization: Bearer <token>` to every request, when there is a token.
+#[derive(Debug, Clone, Default)]
+pub struct Bearer(Option<MetadataValue<Ascii>>);
+
+impl Bearer {
+    /// The interceptor for a token (None: adds nothing).
+    pub fn new(token: Option<&str>) -> Result<Bearer, TransportError> {
+        token
+            .map(|t| {
+                format!("Bearer {t}")
+                    .parse()
+                    .map_err(|_| TransportError::TokenNotHeader)
+            })
+            .transpose()
+            .map(Bearer)
+    }
+}
+
+impl Interceptor for Bearer {
+    fn call(&mut self, mut req: tonic::Request<()>) -> Result<tonic::Request<()>, tonic::Status> {
+        if let Some(v) = &self.0 {
+            req.metadata_mut().insert("authorization", v.clone());
+        }
+        Ok(req)
+    }
+}
+
+/// A master's address, TLS and token, checked once; [`Target::channel`]
+/// connects (again, after a lost connection).
+#[derive(Debug, Clone)]
+pub struct Target {
+    url: String,
+    endpoint: Endpoint,
+    bearer: Bearer,
+}
+
+impl Target {
+    /// Checks the address, reads the CA certificate and prepares the token.
+    pub fn new(
+        url: &str,
+        tls_ca: Option<&Path>,
+        token: Option<&str>,
+    ) -> Result<Target, TransportError> {
+        let mut endpoint =
+            Endpoint::from_shared(url.to_string()).map_err(|e| TransportError::BadUrl {
+                url: url.to_string(),
+                reason: e.to_string(),
+            })?;
+        endpoint = endpoint
+            .connect_timeout(CONNECT_TIMEOUT)
+            .tcp_nodelay(true)
+            .http2_keep_alive_interval(KEEPALIVE_INTERVAL)
+            .keep_alive_timeout(KEEPALIVE_TIMEOUT)
+            .keep_alive_while_idle(true);
+        if let Some(ca) = tls_ca {
+            let pem = std::fs::read(ca).map_err(|source| TransportError::Read {
+                what: "--tls-ca",
+                path: ca.to_path_buf(),
+                source,
+            })?;
+            endpoint = endpoint
+                .tls_config(ClientTlsConfig::new().ca_certificate(Certificate::from_pem(pem)))
+                .map_err(|e| TransportError::Tls(e.to_string()))?;
+        }
+        Ok(Target {
+            url: url.to_string(),
+            endpoint,
+            bearer: Bearer::new(token)?,
+        })
+    }
+
+    /// The address.
+    pub fn url(&self) -> &str {
+        &self.url
+    }
+
+    /// The interceptor adding this target's token.
+    pub fn bearer(&self) -> Bearer {
+        self.bearer.clone()
+    }
+
+    /// Connects.
+    pub async fn channel(&self) -> Result<Channel, TransportError> {
+        self.endpoint
+            .connect()
+            .await
+            .map_err(|e| TransportError::Connect {
+                url: self.url.clone(),
+                reason: match std::error::Error::source(&e) {
+                    Some(cause) => format!("{e}: {cause}"),
+                    None => e.to_string(),
+                },
+            })
+    }
+}
