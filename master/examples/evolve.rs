@@ -27,14 +27,14 @@ fn main() -> anyhow::Result<()> {
     evolve(&mut run, profile, 2, gens, stop, |r| {
         println!(
             "gen {:4} champ {:.5} best {:.5} mean {:.5} species {:3} modules {} brains {} evals {} ({:.1}s)",
-            r.generation,
-            r.champion_fitness,
-            r.best_fitness,
-            r.mean_fitness,
-            r.species,
-            r.champion_modules,
-            r.champion_brains_used,
-            r.evaluations,
+            r.stats.generation,
+            r.stats.champion_fitness,
+            r.stats.best_fitness,
+            r.stats.mean_fitness,
+            r.stats.species,
+            r.stats.champion_modules,
+            r.stats.champion_brains_used,
+            r.stats.evaluations,
             t.elapsed().as_secs_f64()
         )
     })?;

@@ -48,7 +48,7 @@ pub fn evolve(
         let results = evaluate_pending(run, profile, threads);
         if let Some(r) = run.next_generation(results)? {
             on_generation(&r);
-            if stop_at.is_some_and(|s| r.champion_fitness >= s) {
+            if stop_at.is_some_and(|s| r.stats.champion_fitness >= s) {
                 break;
             }
         }

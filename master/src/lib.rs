@@ -5,7 +5,7 @@
 #[cfg(feature = "service")]
 pub mod bench;
 #[cfg(feature = "service")]
-pub mod cli;
+pub mod client;
 pub mod evolve;
 pub mod experiment;
 #[cfg(feature = "service")]
@@ -19,4 +19,10 @@ pub mod scheduler;
 #[cfg(feature = "service")]
 pub mod service;
 #[cfg(feature = "service")]
+pub mod source;
+#[cfg(feature = "service")]
+pub mod standalone;
+#[cfg(feature = "service")]
 pub mod store;
+#[cfg(feature = "service")]
+pub mod wire;

@@ -60,9 +60,75 @@ pub enum RunError {
     CheckpointData(String),
 }
 
-/// What one generation produced (the log line, plus the champion).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct GenerationRecord {
+/// A run's life-cycle state: stored, sent on the wire and shown in reports
+/// by the names of [`RunState::as_str`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RunState {
+    /// Created, not started.
+    Pending,
+    /// Being evaluated.
+    Running,
+    /// Stopped by repeated failures; ResumeRun continues it.
+    Paused,
+    /// All generations done (or the stop fitness reached).
+    Done,
+    /// Cancelled by a user.
+    Cancelled,
+}
+
+impl RunState {
+    /// Every state, in life-cycle order.
+    pub const ALL: [RunState; 5] = [
+        RunState::Pending,
+        RunState::Running,
+        RunState::Paused,
+        RunState::Done,
+        RunState::Cancelled,
+    ];
+
+    /// The name stored, shown and serialised.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            RunState::Pending => "pending",
+            RunState::Running => "running",
+            RunState::Paused => "paused",
+            RunState::Done => "done",
+            RunState::Cancelled => "cancelled",
+        }
+    }
+
+    /// Whether the run will not change any more without a user.
+    pub fn is_final(self) -> bool {
+        matches!(self, RunState::Done | RunState::Cancelled)
+    }
+}
+
+impl std::fmt::Display for RunState {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// A name that is not a run state.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("'{0}' is not a run state (pending, running, paused, done, cancelled)")]
+pub struct UnknownRunState(pub String);
+
+impl std::str::FromStr for RunState {
+    type Err = UnknownRunState;
+    fn from_str(s: &str) -> Result<RunState, UnknownRunState> {
+        RunState::ALL
+            .into_iter()
+            .find(|r| r.as_str() == s)
+            .ok_or_else(|| UnknownRunState(s.to_string()))
+    }
+}
+
+/// One generation's statistics: the row the store keeps, the summary the
+/// wire sends, the point the report plots. One type for all of them.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct GenerationStats {
     /// Generation number, from 1.
     pub generation: u32,
     /// This generation's champion fitness.
@@ -72,13 +138,20 @@ pub struct GenerationRecord {
     /// Mean fitness of the population.
     pub mean_fitness: f64,
     /// Species after the statistics pass.
-    pub species: usize,
+    pub species: u32,
     /// The champion's whole modules, floor(O / K).
-    pub champion_modules: usize,
+    pub champion_modules: u32,
     /// Brains the champion used in at least one step.
-    pub champion_brains_used: usize,
+    pub champion_brains_used: u32,
     /// Evaluations done for this generation (elites' cached results excluded).
-    pub evaluations: usize,
+    pub evaluations: u64,
+}
+
+/// What one generation produced: its statistics, plus the champion.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GenerationRecord {
+    /// The statistics.
+    pub stats: GenerationStats,
     /// The champion's genome id.
     pub champion_id: u64,
     /// The champion genome.
@@ -199,14 +272,16 @@ impl Run {
             self.best_fitness = self.best_fitness.max(champion.fitness());
             let result = champion.result.clone().expect("evaluated");
             Some(GenerationRecord {
-                generation: self.generation,
-                champion_fitness: champion.fitness(),
-                best_fitness: self.best_fitness,
-                mean_fitness: self.population.mean_fitness(),
-                species: self.population.species.len(),
-                champion_modules: champion.genome.modules(),
-                champion_brains_used: result.brains_used(),
-                evaluations,
+                stats: GenerationStats {
+                    generation: self.generation,
+                    champion_fitness: champion.fitness(),
+                    best_fitness: self.best_fitness,
+                    mean_fitness: self.population.mean_fitness(),
+                    species: self.population.species.len() as u32,
+                    champion_modules: champion.genome.modules() as u32,
+                    champion_brains_used: result.brains_used() as u32,
+                    evaluations: evaluations as u64,
+                },
                 champion_id: champion.id,
                 champion: champion.genome.clone(),
                 champion_result: result,

@@ -10,10 +10,9 @@ use std::path::Path;
 use std::sync::Mutex;
 
 use rusqlite::{Connection, OptionalExtension, params};
-use serde::{Deserialize, Serialize};
 
 use crate::experiment::RunPlan;
-use crate::run::GenerationRecord;
+use crate::run::{GenerationRecord, GenerationStats, RunState};
 
 /// The schema version this build writes.
 pub const SCHEMA_VERSION: i64 = 1;
@@ -52,50 +51,6 @@ pub enum StoreError {
         run: u64,
         detail: String,
     },
-}
-
-/// The state of a run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum RunState {
-    /// Created, not started.
-    Pending,
-    /// Being evaluated.
-    Running,
-    /// Stopped by repeated failures; ResumeRun continues it.
-    Paused,
-    /// All generations done (or the stop fitness reached).
-    Done,
-    /// Cancelled by a user.
-    Cancelled,
-}
-
-impl RunState {
-    /// The stored name.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            RunState::Pending => "pending",
-            RunState::Running => "running",
-            RunState::Paused => "paused",
-            RunState::Done => "done",
-            RunState::Cancelled => "cancelled",
-        }
-    }
-
-    fn parse(s: &str) -> RunState {
-        match s {
-            "running" => RunState::Running,
-            "paused" => RunState::Paused,
-            "done" => RunState::Done,
-            "cancelled" => RunState::Cancelled,
-            _ => RunState::Pending,
-        }
-    }
-
-    /// Whether the run will not change any more without a user.
-    pub fn is_final(self) -> bool {
-        matches!(self, RunState::Done | RunState::Cancelled)
-    }
 }
 
 /// An experiment row.
@@ -143,32 +98,7 @@ pub struct RunRow {
     /// Evaluation fingerprint it runs under.
     pub fingerprint: String,
     /// The latest generation's summary, if any.
-    pub last: Option<GenerationRow>,
-}
-
-/// A stored generation summary.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct GenerationRow {
-    /// Run.
-    pub run_id: u64,
-    /// Generation, from 1.
-    pub generation: u32,
-    /// This generation's champion fitness.
-    pub champion_fitness: f64,
-    /// Best so far.
-    pub best_fitness: f64,
-    /// Mean fitness.
-    pub mean_fitness: f64,
-    /// Species.
-    pub species: u32,
-    /// Champion's modules.
-    pub champion_modules: u32,
-    /// Brains the champion used.
-    pub champion_brains_used: u32,
-    /// Evaluations in this generation.
-    pub evaluations: u64,
-    /// Champion genome id.
-    pub champion_id: u64,
+    pub last: Option<GenerationStats>,
 }
 
 /// A stored champion: its generation, genome JSON and brain steps per robot.
@@ -374,11 +304,12 @@ impl Store {
     pub fn record_generation(
         &self,
         run_id: u64,
-        r: &GenerationRecord,
+        record: &GenerationRecord,
         checkpoint: &[u8],
         state: RunState,
         evaluations_total: u64,
     ) -> Result<(), StoreError> {
+        let r = &record.stats;
         let mut conn = self.conn.lock().expect("store lock");
         let tx = conn.transaction().map_err(self.err())?;
         tx.execute(
@@ -391,13 +322,13 @@ impl Store {
                 r.champion_fitness,
                 r.best_fitness,
                 r.mean_fitness,
-                r.species as i64,
-                r.champion_modules as i64,
-                r.champion_brains_used as i64,
+                r.species,
+                r.champion_modules,
+                r.champion_brains_used,
                 r.evaluations as i64,
-                r.champion_id as i64,
-                r.champion.to_json(),
-                serde_json::to_string(&r.champion_result.brain_steps).expect("brain steps serialise"),
+                record.champion_id as i64,
+                record.champion.to_json(),
+                serde_json::to_string(&record.champion_result.brain_steps).expect("brain steps serialise"),
             ],
         )
         .map_err(self.err())?;
@@ -528,7 +459,13 @@ impl Store {
                         id,
                         experiment_id: exp as u64,
                         plan,
-                        state: RunState::parse(&state),
+                        state: state.parse().map_err(|e: crate::run::UnknownRunState| {
+                            StoreError::Data {
+                                what: "state",
+                                run: id,
+                                detail: e.to_string(),
+                            }
+                        })?,
                         generation,
                         best_fitness: best,
                         evaluations: evals as u64,
@@ -560,7 +497,7 @@ impl Store {
             .ok_or(StoreError::NotFound { what: "run", id })
     }
 
-    fn last_generation(conn: &Connection, run: u64) -> rusqlite::Result<Option<GenerationRow>> {
+    fn last_generation(conn: &Connection, run: u64) -> rusqlite::Result<Option<GenerationStats>> {
         conn.query_row(
             &format!("{GENERATION_COLUMNS} WHERE run_id = ?1 ORDER BY generation DESC LIMIT 1"),
             [run as i64],
@@ -570,7 +507,7 @@ impl Store {
     }
 
     /// A run's generation summaries from `from` (inclusive), in order.
-    pub fn generations(&self, run: u64, from: u32) -> Result<Vec<GenerationRow>, StoreError> {
+    pub fn generations(&self, run: u64, from: u32) -> Result<Vec<GenerationStats>, StoreError> {
         let conn = self.conn.lock().expect("store lock");
         let mut stmt = conn
             .prepare(&format!(
@@ -669,21 +606,18 @@ impl Store {
     }
 }
 
-const GENERATION_COLUMNS: &str =
-    "SELECT run_id, generation, champion_fitness, best_fitness, mean_fitness, species,
-    champion_modules, champion_brains_used, evaluations, champion_id FROM generations";
+const GENERATION_COLUMNS: &str = "SELECT generation, champion_fitness, best_fitness, mean_fitness,
+    species, champion_modules, champion_brains_used, evaluations FROM generations";
 
-fn generation_row(r: &rusqlite::Row<'_>) -> rusqlite::Result<GenerationRow> {
-    Ok(GenerationRow {
-        run_id: r.get::<_, i64>(0)? as u64,
-        generation: r.get(1)?,
-        champion_fitness: r.get(2)?,
-        best_fitness: r.get(3)?,
-        mean_fitness: r.get(4)?,
-        species: r.get(5)?,
-        champion_modules: r.get(6)?,
-        champion_brains_used: r.get(7)?,
-        evaluations: r.get::<_, i64>(8)? as u64,
-        champion_id: r.get::<_, i64>(9)? as u64,
+fn generation_row(r: &rusqlite::Row<'_>) -> rusqlite::Result<GenerationStats> {
+    Ok(GenerationStats {
+        generation: r.get(0)?,
+        champion_fitness: r.get(1)?,
+        best_fitness: r.get(2)?,
+        mean_fitness: r.get(3)?,
+        species: r.get(4)?,
+        champion_modules: r.get(5)?,
+        champion_brains_used: r.get(6)?,
+        evaluations: r.get::<_, i64>(7)? as u64,
     })
 }

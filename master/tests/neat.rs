@@ -354,10 +354,10 @@ fn species_count_stays_near_its_target_on_a_random_landscape() {
             while run.generation() < 100 {
                 let results = random_fitness(&run, seed);
                 if let Some(r) = run.next_generation(results).unwrap()
-                    && r.generation >= 50
+                    && r.stats.generation >= 50
                 {
                     seen += 1;
-                    if (40..=60).contains(&r.species) {
+                    if (40..=60).contains(&r.stats.species) {
                         within += 1;
                     }
                 }
@@ -487,8 +487,8 @@ fn mt_solves_the_dual_task_in_process() {
     let mut run = Run::new(domain, method, NeatConfig::paper(domain), seed).unwrap();
     let mut solved = None;
     evolve(&mut run, ProfileKind::Corrected, 2, 300, Some(1.0), |r| {
-        if r.champion_fitness >= 1.0 {
-            solved = Some(r.generation);
+        if r.stats.champion_fitness >= 1.0 {
+            solved = Some(r.stats.generation);
         }
     })
     .unwrap();

@@ -16,11 +16,11 @@ use std::time::{Duration, Instant};
 
 use common::evaluate::evaluate;
 use common::genome::GenomeLimits;
+use proto::transport::{MAX_CLIENT_MESSAGE_BYTES, Target};
 use proto::{PROTOCOL_VERSION, v1};
 use tokio::sync::{mpsc, watch};
 use tokio_stream::StreamExt;
 use tokio_stream::wrappers::ReceiverStream;
-use tonic::transport::{Certificate, Channel, ClientTlsConfig, Endpoint};
 use tonic::{Code, Request};
 
 /// How a worker connects.
@@ -147,31 +147,6 @@ fn worker_message(body: v1::worker_message::Body) -> v1::WorkerMessage {
     v1::WorkerMessage { body: Some(body) }
 }
 
-async fn channel(opts: &ConnectOptions) -> Result<Channel, String> {
-    let mut ep = Endpoint::from_shared(opts.url.clone())
-        .map_err(|e| format!("bad master URL {}: {e}", opts.url))?;
-    // Keepalives detect a connection that died silently (a cut network).
-    ep = ep
-        .connect_timeout(Duration::from_secs(5))
-        .tcp_nodelay(true)
-        .http2_keep_alive_interval(Duration::from_secs(5))
-        .keep_alive_timeout(Duration::from_secs(10))
-        .keep_alive_while_idle(true);
-    if let Some(ca) = &opts.tls_ca {
-        let pem =
-            std::fs::read(ca).map_err(|e| format!("cannot read --tls-ca {}: {e}", ca.display()))?;
-        ep = ep
-            .tls_config(ClientTlsConfig::new().ca_certificate(Certificate::from_pem(pem)))
-            .map_err(|e| format!("TLS: {e}"))?;
-    }
-    ep.connect().await.map_err(|e| {
-        format!(
-            "{e}: {}",
-            std::error::Error::source(&e).map_or(String::new(), |s| s.to_string())
-        )
-    })
-}
-
 /// Runs sessions until shutdown is signalled or the master refuses the worker.
 pub async fn run(
     opts: ConnectOptions,
@@ -180,6 +155,10 @@ pub async fn run(
     if opts.slots == 0 {
         return Err(ConnectError::Options("--slots must be at least 1".into()));
     }
+    // Address, CA certificate and token are checked once: a mistake in them
+    // is final, while a master that cannot be reached is retried.
+    let target = Target::new(&opts.url, opts.tls_ca.as_deref(), opts.token.as_deref())
+        .map_err(|e| ConnectError::Options(e.to_string()))?;
     let fingerprint = tokio::task::spawn_blocking(common::fingerprint::fingerprint)
         .await
         .map_err(|e| ConnectError::Options(format!("fingerprint: {e}")))?;
@@ -192,7 +171,16 @@ pub async fn run(
         if *shutdown.borrow() {
             return Ok(());
         }
-        match session(&opts, &fingerprint, &pool, &mut done_rx, &mut shutdown).await {
+        match session(
+            &opts,
+            &target,
+            &fingerprint,
+            &pool,
+            &mut done_rx,
+            &mut shutdown,
+        )
+        .await
+        {
             Ok(Ended::Stop) => return Ok(()),
             Ok(Ended::Lost(why)) => {
                 tracing::warn!(reason = %why, "lost the master; reconnecting");
@@ -228,13 +216,18 @@ enum Refusal {
 
 async fn session(
     opts: &ConnectOptions,
+    target: &Target,
     fingerprint: &str,
     pool: &Pool,
     done_rx: &mut mpsc::UnboundedReceiver<Done>,
     shutdown: &mut watch::Receiver<bool>,
 ) -> Result<Ended, Refusal> {
-    let ch = channel(opts).await.map_err(Refusal::Retry)?;
-    let mut client = v1::work_client::WorkClient::new(ch).max_decoding_message_size(64 << 20);
+    let ch = target
+        .channel()
+        .await
+        .map_err(|e| Refusal::Retry(e.to_string()))?;
+    let mut client = v1::work_client::WorkClient::with_interceptor(ch, target.bearer())
+        .max_decoding_message_size(MAX_CLIENT_MESSAGE_BYTES);
     let (out_tx, out_rx) = mpsc::channel::<v1::WorkerMessage>(64);
     let hello = v1::Hello {
         protocol_version: PROTOCOL_VERSION,
@@ -247,13 +240,7 @@ async fn session(
         .send(worker_message(v1::worker_message::Body::Hello(hello)))
         .await
         .map_err(|e| Refusal::Retry(e.to_string()))?;
-    let mut req = Request::new(ReceiverStream::new(out_rx));
-    if let Some(t) = &opts.token {
-        let v = format!("Bearer {t}")
-            .parse()
-            .map_err(|_| Refusal::Final("the token is not a valid header value".into()))?;
-        req.metadata_mut().insert("authorization", v);
-    }
+    let req = Request::new(ReceiverStream::new(out_rx));
     let mut inbound = match client.session(req).await {
         Ok(r) => r.into_inner(),
         Err(s) => return Err(classify(s)),

@@ -6,6 +6,8 @@ use std::process::ExitCode;
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 use common::{Domain, Method, ProfileKind};
+use proto::process::{LogFormat, exit_code, init_logging, parse_args, shutdown_signal};
+use proto::transport::read_token;
 use proto::{out, outln};
 
 #[derive(Parser)]
@@ -15,6 +17,9 @@ use proto::{out, outln};
     about = "MB-HyperNEAT worker: evaluates CPPN genomes"
 )]
 struct Cli {
+    /// Log format (worker connect).
+    #[arg(long, global = true, value_enum, default_value_t = LogFormat::Text)]
+    log_format: LogFormat,
     #[command(subcommand)]
     command: Command,
 }
@@ -56,9 +61,6 @@ enum Command {
         /// CA certificate (PEM) to verify a TLS master.
         #[arg(long)]
         tls_ca: Option<PathBuf>,
-        /// Log format: text or json.
-        #[arg(long, default_value = "text")]
-        log_format: String,
     },
     /// Print the evaluation fingerprint (a hash of fixed evaluations in both profiles).
     Fingerprint,
@@ -86,39 +88,9 @@ enum Command {
 }
 
 fn main() -> ExitCode {
-    let cli = match Cli::try_parse() {
-        Ok(cli) => cli,
-        Err(e) if !e.use_stderr() => {
-            let _ = e.print();
-            return ExitCode::SUCCESS;
-        }
-        Err(e) => {
-            eprintln!("{}", one_line(&e.render().to_string()));
-            return ExitCode::from(2);
-        }
-    };
-    match run(cli) {
-        Ok(()) => ExitCode::SUCCESS,
-        // Output into a closed pipe (`| head`) ends the command quietly.
-        Err(e) if proto::process::is_broken_pipe(e.as_ref()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("error: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
-}
-
-/// Clap's message without the usage block, on one line.
-fn one_line(text: &str) -> String {
-    let msg: Vec<&str> = text
-        .lines()
-        .take_while(|l| !l.trim().is_empty() && !l.starts_with("Usage:"))
-        .map(str::trim)
-        .collect();
-    if msg.is_empty() {
-        "error: bad arguments (see --help)".into()
-    } else {
-        msg.join(" ")
+    match parse_args::<Cli>() {
+        Ok(cli) => exit_code(run(cli)),
+        Err(code) => code,
     }
 }
 
@@ -143,30 +115,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             name,
             token_file,
             tls_ca,
-            log_format,
         } => {
-            let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
-            let b = tracing_subscriber::fmt()
-                .with_env_filter(filter)
-                .with_writer(std::io::stderr);
-            match log_format.as_str() {
-                "json" => b.json().init(),
-                "text" => b.init(),
-                other => anyhow::bail!("--log-format must be text or json, not '{other}'"),
-            }
+            init_logging(cli.log_format, "info");
             let slots = slots
                 .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-            let token = match token_file {
-                Some(p) => {
-                    let t = std::fs::read_to_string(&p)
-                        .with_context(|| format!("cannot read token file {}", p.display()))?;
-                    let t = t.trim().to_string();
-                    anyhow::ensure!(!t.is_empty(), "token file {} is empty", p.display());
-                    Some(t)
-                }
-                None => None,
-            };
+            let token = token_file.as_deref().map(read_token).transpose()?;
             let host = std::env::var("HOSTNAME").unwrap_or_else(|_| "worker".into());
             let opts = worker::connect::ConnectOptions {
                 url,
@@ -183,13 +136,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             rt.block_on(async move {
                 let (tx, rx) = tokio::sync::watch::channel(false);
                 tokio::spawn(async move {
-                    let mut term =
-                        tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
-                            .expect("SIGTERM handler");
-                    tokio::select! {
-                        _ = term.recv() => {}
-                        _ = tokio::signal::ctrl_c() => {}
-                    }
+                    shutdown_signal().await;
                     let _ = tx.send(true);
                 });
                 worker::connect::run(opts, rx).await

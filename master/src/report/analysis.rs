@@ -9,6 +9,7 @@ use statrs::distribution::{ContinuousCDF, StudentsT};
 
 use super::data::{ExperimentData, RunData};
 use super::stats::{self, KruskalWallis};
+use crate::run::RunState;
 
 /// The dual task's maximum fitness; the paper compares the generations
 /// needed to reach it (`spec/evolution.md` section 6).
@@ -105,7 +106,7 @@ pub struct RunFinal {
     /// Replicate.
     pub replicate: u32,
     /// State when the report was made.
-    pub state: String,
+    pub state: RunState,
     /// Generations stored.
     pub generations: u32,
     /// The measure compared.
@@ -229,7 +230,7 @@ fn value_at(run: &RunData, g: u32) -> Option<f64> {
     let i = g.checked_sub(1)? as usize;
     match run.history.get(i) {
         Some(p) => Some(p.champion_fitness),
-        None if run.state == "done" => run.history.last().map(|p| p.champion_fitness),
+        None if run.state == RunState::Done => run.history.last().map(|p| p.champion_fitness),
         None => None,
     }
 }
@@ -285,7 +286,7 @@ fn analyse_domain(data: &ExperimentData, domain: Domain) -> DomainAnalysis {
                 run: r.id,
                 method: r.method,
                 replicate: r.replicate,
-                state: r.state.clone(),
+                state: r.state,
                 generations: last.generation,
                 value,
                 champion_generation: r.champion.as_ref().map_or(0, |c| c.generation),
@@ -329,7 +330,7 @@ fn analyse_domain(data: &ExperimentData, domain: Domain) -> DomainAnalysis {
             MethodSummary {
                 method: m,
                 runs: mine.len(),
-                done: mine.iter().filter(|f| f.state == "done").count(),
+                done: mine.iter().filter(|f| f.state == RunState::Done).count(),
                 mean: mean(&v),
                 median: median(&v),
                 solved,

@@ -7,7 +7,9 @@ use proto::v1;
 use serde::Serialize;
 
 use crate::experiment::ExperimentSpec;
+use crate::run::{GenerationStats, RunState};
 use crate::store::{Store, StoreError};
+use crate::wire::{run_state_from_wire, stats_from_wire};
 
 /// Why an experiment's history cannot be loaded.
 #[derive(Debug, thiserror::Error)]
@@ -34,57 +36,6 @@ pub enum LoadError {
     Wire(String),
 }
 
-/// One generation of one run, as stored.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct GenPoint {
-    /// Generation, from 1.
-    pub generation: u32,
-    /// That generation's champion fitness.
-    pub champion_fitness: f64,
-    /// Best champion fitness so far.
-    pub best_fitness: f64,
-    /// Mean fitness of the population.
-    pub mean_fitness: f64,
-    /// Species.
-    pub species: u32,
-    /// Modules the champion owns.
-    pub champion_modules: u32,
-    /// Brains the champion used in at least one step.
-    pub champion_brains_used: u32,
-    /// Evaluations in this generation.
-    pub evaluations: u64,
-}
-
-impl From<&crate::store::GenerationRow> for GenPoint {
-    fn from(g: &crate::store::GenerationRow) -> GenPoint {
-        GenPoint {
-            generation: g.generation,
-            champion_fitness: g.champion_fitness,
-            best_fitness: g.best_fitness,
-            mean_fitness: g.mean_fitness,
-            species: g.species,
-            champion_modules: g.champion_modules,
-            champion_brains_used: g.champion_brains_used,
-            evaluations: g.evaluations,
-        }
-    }
-}
-
-impl From<&v1::GenerationSummary> for GenPoint {
-    fn from(g: &v1::GenerationSummary) -> GenPoint {
-        GenPoint {
-            generation: g.generation,
-            champion_fitness: g.champion_fitness,
-            best_fitness: g.best_fitness,
-            mean_fitness: g.mean_fitness,
-            species: g.species,
-            champion_modules: g.champion_modules,
-            champion_brains_used: g.champion_brains_used,
-            evaluations: g.evaluations,
-        }
-    }
-}
-
 /// The last stored champion of a run: what the brains-used analysis needs.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct FinalChampion {
@@ -107,12 +58,12 @@ pub struct RunData {
     pub method: Method,
     /// Replicate, from 0.
     pub replicate: u32,
-    /// State name (pending, running, paused, done, cancelled).
-    pub state: String,
+    /// Its state.
+    pub state: RunState,
     /// The generation limit.
     pub generations: u32,
     /// Every stored generation, in order.
-    pub history: Vec<GenPoint>,
+    pub history: Vec<GenerationStats>,
     /// The latest champion, if any generation is stored.
     pub champion: Option<FinalChampion>,
 }
@@ -147,11 +98,7 @@ impl ExperimentData {
         let spec = parse_spec(id, &exp.toml)?;
         let mut runs = Vec::new();
         for r in store.runs(Some(id))? {
-            let history = store
-                .generations(r.id, 1)?
-                .into_iter()
-                .map(|g| GenPoint::from(&g))
-                .collect();
+            let history = store.generations(r.id, 1)?;
             let champion =
                 store
                     .champion(r.id, 0)?
@@ -165,7 +112,7 @@ impl ExperimentData {
                 domain: r.plan.domain,
                 method: r.plan.method,
                 replicate: r.plan.replicate,
-                state: r.state.as_str().to_string(),
+                state: r.state,
                 generations: r.plan.generations,
                 history,
                 champion,
@@ -186,7 +133,7 @@ impl ExperimentData {
     /// (ListExperiments, ListRuns, WatchRun of the stored generations,
     /// GetChampion). Runs still going are read up to their latest generation.
     pub async fn from_master(
-        client: &mut crate::cli::ControlClient,
+        client: &mut crate::client::ControlClient,
         id: u64,
     ) -> Result<ExperimentData, LoadError> {
         let rpc = |s: tonic::Status| LoadError::Rpc(format!("{:?}: {}", s.code(), s.message()));
@@ -229,7 +176,7 @@ impl ExperimentData {
                     .map_err(rpc)?
                     .into_inner();
                 while let Some(g) = stream.message().await.map_err(rpc)? {
-                    history.push(GenPoint::from(&g));
+                    history.push(stats_from_wire(&g));
                     if g.generation >= st.generation {
                         break;
                     }
@@ -262,7 +209,8 @@ impl ExperimentData {
                 domain,
                 method,
                 replicate: rs.replicate,
-                state: crate::cli::state_name(st.state).to_string(),
+                state: run_state_from_wire(st.state, "state")
+                    .map_err(|e| LoadError::Wire(e.to_string()))?,
                 generations: rs.generations,
                 history,
                 champion,

@@ -5,6 +5,7 @@ use std::fmt::Write;
 
 use super::analysis::{DomainAnalysis, Measure, STRONG, WEAK};
 use super::data::ExperimentData;
+use crate::run::RunState;
 
 /// Escapes text for HTML element content and attribute values.
 pub fn escape(s: &str) -> String {
@@ -53,7 +54,11 @@ h2{border-bottom:1px solid #ccc;margin-top:2em}";
 /// Renders the page. `svgs` holds each domain's figure, in `domains` order.
 pub fn page(data: &ExperimentData, domains: &[DomainAnalysis], svgs: &[String]) -> String {
     let mut h = String::new();
-    let done = data.runs.iter().filter(|r| r.state == "done").count();
+    let done = data
+        .runs
+        .iter()
+        .filter(|r| r.state == RunState::Done)
+        .count();
     let _ = write!(
         h,
         "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\
@@ -199,7 +204,7 @@ fn domain_section(h: &mut String, a: &DomainAnalysis, svg: &str) {
             r.run,
             r.method,
             r.replicate,
-            escape(&r.state),
+            escape(r.state.as_str()),
             r.generations,
             number(a.measure, r.value),
             r.modules,

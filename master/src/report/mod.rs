@@ -15,6 +15,8 @@ use std::path::{Path, PathBuf};
 use analysis::DomainAnalysis;
 use data::ExperimentData;
 
+use crate::run::RunState;
+
 /// Why a report cannot be written.
 #[derive(Debug, thiserror::Error)]
 pub enum ReportError {
@@ -83,7 +85,7 @@ pub fn write_report(data: &ExperimentData, out: &Path) -> Result<ReportFiles, Re
             "id": data.id, "name": data.name, "seed": data.seed,
             "profile": data.profile, "stop_at_fitness": data.stop_at_fitness,
             "runs": data.runs.len(),
-            "runs_done": data.runs.iter().filter(|r| r.state == "done").count(),
+            "runs_done": data.runs.iter().filter(|r| r.state == RunState::Done).count(),
         },
         "domains": domains,
     });

@@ -14,8 +14,10 @@ use tokio_stream::Stream;
 use tonic::{Request, Response, Status};
 
 use super::Master;
-use crate::experiment::{ExperimentSpec, RunPlan};
-use crate::store::{RunRow, RunState, StoreError};
+use crate::experiment::ExperimentSpec;
+use crate::run::RunState;
+use crate::store::{RunRow, StoreError};
+use crate::wire::{experiment_to_wire, run_spec_to_wire, run_state_from_wire, summary_to_wire};
 
 /// Largest experiment TOML accepted.
 pub const MAX_TOML_BYTES: usize = 1 << 20;
@@ -36,49 +38,10 @@ impl ControlService {
     }
 }
 
-/// A run state on the wire.
-pub fn state_to_wire(s: RunState) -> v1::RunState {
-    match s {
-        RunState::Pending => v1::RunState::Pending,
-        RunState::Running => v1::RunState::Running,
-        RunState::Paused => v1::RunState::Paused,
-        RunState::Done => v1::RunState::Done,
-        RunState::Cancelled => v1::RunState::Cancelled,
-    }
-}
-
 fn store_status(e: StoreError) -> Status {
     match e {
         StoreError::NotFound { .. } => Status::not_found(e.to_string()),
         other => Status::internal(other.to_string()),
-    }
-}
-
-/// The wire form of an experiment row.
-fn experiment_to_wire(e: crate::store::ExperimentRow) -> v1::Experiment {
-    v1::Experiment {
-        experiment_id: e.id,
-        name: e.name,
-        seed: e.seed,
-        runs_total: e.runs_total,
-        runs_done: e.runs_done,
-        created_unix_ms: e.created_ms,
-        cancelled: e.cancelled,
-        toml: e.toml,
-    }
-}
-
-/// The wire form of a run plan.
-pub fn spec_of(id: u64, p: &RunPlan) -> v1::RunSpec {
-    v1::RunSpec {
-        run_id: id,
-        domain: v1::Domain::from(p.domain) as i32,
-        method: v1::Method::from(p.method) as i32,
-        replicate: p.replicate,
-        seed: p.seed,
-        population: p.config.population as u32,
-        generations: p.generations,
-        profile: v1::Profile::from(p.profile) as i32,
     }
 }
 
@@ -118,9 +81,9 @@ impl ControlService {
             });
         let last = row.last.as_ref();
         v1::RunStatus {
-            spec: Some(spec_of(row.id, &row.plan)),
+            spec: Some(run_spec_to_wire(row.id, &row.plan)),
             experiment_id: row.experiment_id,
-            state: state_to_wire(row.state) as i32,
+            state: v1::RunState::from(row.state) as i32,
             generation: row.generation,
             best_fitness: row.best_fitness,
             mean_fitness: last.map_or(0.0, |g| g.mean_fitness),
@@ -182,7 +145,7 @@ impl v1::control_server::Control for ControlService {
         if r.dry_run {
             return Ok(Response::new(v1::CreateExperimentResponse {
                 experiment_id: 0,
-                runs: plans.iter().map(|p| spec_of(0, p)).collect(),
+                runs: plans.iter().map(|p| run_spec_to_wire(0, p)).collect(),
             }));
         }
         let master = Arc::clone(&self.master);
@@ -206,7 +169,7 @@ impl v1::control_server::Control for ControlService {
             runs: ids
                 .iter()
                 .zip(&plans)
-                .map(|(&id, p)| spec_of(id, p))
+                .map(|(&id, p)| run_spec_to_wire(id, p))
                 .collect(),
         }))
     }
@@ -236,12 +199,10 @@ impl v1::control_server::Control for ControlService {
             domain.map_err(|e| Status::invalid_argument(e.to_string()))?,
             method.map_err(|e| Status::invalid_argument(e.to_string()))?,
         );
-        let state = match r.state {
-            0 => None,
-            s => Some(v1::RunState::try_from(s).map_err(|_| {
-                Status::invalid_argument(format!("state: {s} is not a valid run state"))
-            })?),
-        };
+        let state = (r.state != 0)
+            .then(|| run_state_from_wire(r.state, "state"))
+            .transpose()
+            .map_err(|e| Status::invalid_argument(e.to_string()))?;
         let rows = self
             .master
             .store
@@ -251,7 +212,7 @@ impl v1::control_server::Control for ControlService {
             .iter()
             .filter(|x| domain.is_none_or(|d| x.plan.domain == d))
             .filter(|x| method.is_none_or(|m| x.plan.method == m))
-            .filter(|x| state.is_none_or(|s| state_to_wire(x.state) == s))
+            .filter(|x| state.is_none_or(|s| x.state == s))
             .map(|x| self.status(x))
             .collect();
         Ok(Response::new(v1::ListRunsResponse { runs }))
@@ -293,18 +254,7 @@ impl v1::control_server::Control for ControlService {
                 } else {
                     RunState::Running
                 };
-                let s = v1::GenerationSummary {
-                    run_id: id,
-                    generation: g.generation,
-                    champion_fitness: g.champion_fitness,
-                    best_fitness: g.best_fitness,
-                    mean_fitness: g.mean_fitness,
-                    species: g.species,
-                    champion_modules: g.champion_modules,
-                    champion_brains_used: g.champion_brains_used,
-                    evaluations: g.evaluations,
-                    state: state_to_wire(state) as i32,
-                };
+                let s = summary_to_wire(id, &g, state);
                 if tx.send(Ok(s)).await.is_err() {
                     return;
                 }

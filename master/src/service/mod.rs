@@ -26,8 +26,9 @@ use tonic::transport::{Identity, Server, ServerTlsConfig};
 
 use crate::experiment::RunPlan;
 use crate::run::Run;
+use crate::run::RunState;
 use crate::scheduler::{Scheduler, SchedulerConfig};
-use crate::store::{RunState, Store, StoreError};
+use crate::store::{Store, StoreError};
 
 /// The code version stored with every run.
 pub const CODE_VERSION: &str = env!("CARGO_PKG_VERSION");
@@ -220,10 +221,10 @@ impl Master {
             return;
         };
         let plan = &meta.plan;
-        let done = record.generation >= plan.generations
+        let done = record.stats.generation >= plan.generations
             || plan
                 .stop_at_fitness
-                .is_some_and(|s| record.champion_fitness >= s);
+                .is_some_and(|s| record.stats.champion_fitness >= s);
         let state = if done {
             RunState::Done
         } else {
@@ -258,23 +259,14 @@ impl Master {
         if done {
             tracing::info!(
                 run = run_id,
-                generation = record.generation,
-                fitness = record.champion_fitness,
+                generation = record.stats.generation,
+                fitness = record.stats.champion_fitness,
                 "run done"
             );
         }
-        let _ = self.events.send(v1::GenerationSummary {
-            run_id,
-            generation: record.generation,
-            champion_fitness: record.champion_fitness,
-            best_fitness: record.best_fitness,
-            mean_fitness: record.mean_fitness,
-            species: record.species as u32,
-            champion_modules: record.champion_modules as u32,
-            champion_brains_used: record.champion_brains_used as u32,
-            evaluations,
-            state: control::state_to_wire(state) as i32,
-        });
+        let _ = self
+            .events
+            .send(crate::wire::summary_to_wire(run_id, &record.stats, state));
     }
 
     /// Pauses a run with a reason (stored and shown by GetRun).
