@@ -680,3 +680,331 @@ fn unix_ms_in(d: Duration) -> i64 {
         .unwrap_or_default();
     (now + d).as_millis() as i64
 }
+
+#[cfg(test)]
+mod tests {
+    //! The scheduler on its own: synthetic instants, channels instead of
+    //! streams, a small real run. Each test names the guarantee it pins.
+
+    use super::*;
+    use crate::neat::config::NeatConfig;
+
+    /// Genomes in the test run's population.
+    const POPULATION: usize = 12;
+
+    fn run() -> Run {
+        let config = NeatConfig {
+            population: POPULATION,
+            target_species_min: 2,
+            target_species_max: 3,
+            ..NeatConfig::default()
+        };
+        Run::new(Domain::DualTask, Method::OneModule, config, 7).expect("valid run")
+    }
+
+    /// A scheduler whose batches are small (2 slots, no speed known yet),
+    /// with one run added as run 1.
+    fn scheduler() -> Scheduler {
+        let mut s = Scheduler::new(SchedulerConfig {
+            heartbeat: Duration::from_secs(1),
+            min_deadline: Duration::from_secs(30),
+            ..SchedulerConfig::default()
+        });
+        s.add_run(1, run(), ProfileKind::Corrected);
+        s
+    }
+
+    type Inbox = mpsc::Receiver<Result<v1::MasterMessage, tonic::Status>>;
+
+    fn worker(s: &mut Scheduler, slots: usize, now: Instant) -> (u64, Inbox) {
+        let (tx, rx) = mpsc::channel(1024);
+        let id = s.connect(format!("w{slots}"), slots, "test".into(), tx, now);
+        (id, rx)
+    }
+
+    /// Every Assign waiting in a worker's inbox.
+    fn assigns(rx: &mut Inbox) -> Vec<v1::Assign> {
+        let mut out = Vec::new();
+        while let Ok(m) = rx.try_recv() {
+            if let Ok(v1::MasterMessage {
+                body: Some(v1::master_message::Body::Assign(a)),
+            }) = m
+            {
+                out.push(a);
+            }
+        }
+        out
+    }
+
+    /// A well-formed answer to an Assign; genome k gets fitness `base + k`.
+    fn answer(a: &v1::Assign, base: f64) -> v1::Result {
+        v1::Result {
+            lease_id: a.lease_id,
+            attempt: a.attempt,
+            evaluations: (0..a.genomes.len())
+                .map(|i| v1::GenomeResult {
+                    index: i as u32,
+                    evaluation: Some(v1::Evaluation {
+                        fitness: base + i as f64,
+                        brain_steps: vec![v1::BrainSteps { steps: vec![450] }],
+                        robot_steps: 450,
+                        ..Default::default()
+                    }),
+                })
+                .collect(),
+            busy_micros: 1000,
+        }
+    }
+
+    /// Where an Assign's genomes start in the generation (its first
+    /// genome's position among the slot's genomes).
+    fn start_of(s: &Scheduler, a: &v1::Assign) -> usize {
+        let slot = s.run(a.run_id).expect("run");
+        slot.genomes
+            .iter()
+            .position(|g| *g == a.genomes[0])
+            .expect("assigned genome is the run's")
+    }
+
+    #[test]
+    fn a_result_of_a_requeued_lease_is_stale_and_changes_nothing() {
+        let t0 = Instant::now();
+        let mut s = scheduler();
+        let (w1, mut rx1) = worker(&mut s, 2, t0);
+        s.pump(t0);
+        let first = assigns(&mut rx1).remove(0);
+        // The worker goes away: its leases are requeued at once.
+        s.disconnect(w1);
+        assert_eq!(s.live_leases(), 0);
+        assert_eq!(s.counters.requeues as usize, POPULATION / 2);
+        let (w2, mut rx2) = worker(&mut s, 2, t0);
+        s.pump(t0);
+        let again = assigns(&mut rx2);
+        let same = again
+            .iter()
+            .find(|a| a.genomes == first.genomes)
+            .expect("the batch is given out again");
+        assert_eq!(same.attempt, first.attempt + 1);
+        // The first holder's answer arrives late: fenced off.
+        assert_eq!(s.result(w1, answer(&first, 1.0), t0), ResultOutcome::Stale);
+        // So is a result carrying the old attempt from the new holder.
+        let mut old_attempt = answer(same, 1.0);
+        old_attempt.attempt = first.attempt;
+        assert_eq!(s.result(w2, old_attempt, t0), ResultOutcome::Stale);
+        assert_eq!(s.counters.stale_results, 2);
+        assert_eq!(s.counters.evaluations, 0);
+        assert_eq!(s.result(w2, answer(same, 1.0), t0), ResultOutcome::Accepted);
+        assert_eq!(s.counters.duplicate_evaluations, 0);
+    }
+
+    #[test]
+    fn a_lease_past_its_deadline_is_requeued_with_the_next_attempt() {
+        let t0 = Instant::now();
+        let mut s = scheduler();
+        let (w1, mut rx1) = worker(&mut s, 2, t0);
+        s.pump(t0);
+        let leased = assigns(&mut rx1);
+        assert_eq!(s.live_leases(), leased.len());
+        // Heartbeats keep the worker alive; only the deadline passes.
+        let late = t0 + Duration::from_secs(31);
+        s.seen(w1, late);
+        assert!(s.expire(t0 + Duration::from_secs(29)).is_empty());
+        assert_eq!(s.live_leases(), leased.len(), "nothing expires early");
+        assert!(s.expire(late).is_empty(), "the worker is alive");
+        assert_eq!(s.live_leases(), 0);
+        s.pump(late);
+        let again = assigns(&mut rx1);
+        assert!(again.iter().all(|a| a.attempt == 1));
+        assert_eq!(
+            s.result(w1, answer(&leased[0], 1.0), late),
+            ResultOutcome::Stale
+        );
+    }
+
+    #[test]
+    fn a_worker_silent_for_three_heartbeats_is_dropped_and_told() {
+        let t0 = Instant::now();
+        let mut s = scheduler();
+        let (w1, mut rx1) = worker(&mut s, 2, t0);
+        let (w2, _rx2) = worker(&mut s, 2, t0);
+        s.pump(t0);
+        let _ = assigns(&mut rx1);
+        let t = t0 + Duration::from_millis(3100);
+        s.seen(w2, t);
+        assert_eq!(s.expire(t), vec![w1]);
+        assert_eq!(s.workers().map(|w| w.id).collect::<Vec<_>>(), vec![w2]);
+        assert_eq!(s.worker_leases(w1), 0);
+        let told = rx1.try_recv().expect("the silent worker's stream is ended");
+        assert_eq!(told.expect_err("a status").code(), tonic::Code::Unavailable);
+    }
+
+    #[test]
+    fn a_batch_rejected_on_three_different_workers_pauses_its_run() {
+        let t0 = Instant::now();
+        let mut s = scheduler();
+        let (w1, mut rx1) = worker(&mut s, 2, t0);
+        s.pump(t0);
+        let a = assigns(&mut rx1).remove(0);
+        let genomes = a.genomes.clone();
+        assert!(s.reject(w1, a.lease_id, a.attempt, "cannot read"));
+        // The same worker failing it again does not count twice.
+        s.pump(t0);
+        let a = assigns(&mut rx1)
+            .into_iter()
+            .find(|x| x.genomes == genomes)
+            .expect("requeued to the front");
+        assert!(s.reject(w1, a.lease_id, a.attempt, "cannot read"));
+        assert!(s.run(1).unwrap().paused.is_none());
+        s.disconnect(w1);
+        let mut lease = None;
+        for n in 2..=3 {
+            let (w, mut rx) = worker(&mut s, 2, t0);
+            s.pump(t0);
+            let a = assigns(&mut rx)
+                .into_iter()
+                .find(|x| x.genomes == genomes)
+                .expect("the failing batch is retried first");
+            assert!(
+                s.run(1).unwrap().paused.is_none(),
+                "paused after {n} workers"
+            );
+            assert!(s.reject(w, a.lease_id, a.attempt, "cannot read"));
+            lease = Some(a);
+            s.disconnect(w);
+        }
+        let reason = s.run(1).unwrap().paused.clone().expect("paused");
+        assert!(reason.contains("rejected by 3 workers"), "{reason}");
+        assert!(reason.contains("cannot read"), "{reason}");
+        assert_eq!(s.counters.rejects, 4);
+        // A paused run gets no leases, and a reject of a dead lease is stale.
+        let (w, mut rx) = worker(&mut s, 2, t0);
+        s.pump(t0);
+        assert!(assigns(&mut rx).is_empty());
+        let a = lease.expect("leased");
+        assert!(!s.reject(w, a.lease_id, a.attempt, "late"));
+        // Resumed, it is served again.
+        s.resume(1);
+        s.pump(t0);
+        assert!(!assigns(&mut rx).is_empty());
+    }
+
+    #[test]
+    fn an_invalid_result_is_refused_and_its_batch_requeued() {
+        let t0 = Instant::now();
+        let mut s = scheduler();
+        let (w1, mut rx1) = worker(&mut s, 2, t0);
+        s.pump(t0);
+        let leased = assigns(&mut rx1);
+        let mut short = answer(&leased[0], 1.0);
+        short.evaluations.pop();
+        let mut nan = answer(&leased[1], 1.0);
+        nan.evaluations[1].evaluation.as_mut().unwrap().fitness = f64::NAN;
+        let mut swapped = answer(&leased[2], 1.0);
+        swapped.evaluations[0].index = 1;
+        for (bad, what) in [
+            (short, "evaluations"),
+            (nan, "fitness NaN"),
+            (swapped, "index"),
+        ] {
+            match s.result(w1, bad, t0) {
+                ResultOutcome::Invalid(reason) => assert!(reason.contains(what), "{reason}"),
+                other => panic!("{other:?}"),
+            }
+        }
+        assert_eq!(s.counters.invalid_results, 3);
+        assert_eq!(s.counters.evaluations, 0);
+        assert_eq!(s.live_leases(), leased.len() - 3);
+    }
+
+    #[test]
+    fn results_in_any_order_complete_the_generation_in_genome_order() {
+        let t0 = Instant::now();
+        let mut s = scheduler();
+        let (w1, mut rx1) = worker(&mut s, 2, t0);
+        s.pump(t0);
+        let mut leased = assigns(&mut rx1);
+        assert_eq!(
+            leased.iter().map(|a| a.genomes.len()).sum::<usize>(),
+            POPULATION
+        );
+        leased.reverse();
+        let last = leased.pop().expect("leases");
+        for a in &leased {
+            let base = start_of(&s, a) as f64 + 1.0;
+            assert_eq!(s.result(w1, answer(a, base), t0), ResultOutcome::Accepted);
+        }
+        assert!(s.take_completed(1).is_none(), "not complete yet");
+        let base = start_of(&s, &last) as f64 + 1.0;
+        assert_eq!(
+            s.result(w1, answer(&last, base), t0),
+            ResultOutcome::Completed(1)
+        );
+        let (_, results) = s.take_completed(1).expect("complete");
+        let fitness: Vec<f64> = results.iter().map(|r| r.fitness).collect();
+        let expected: Vec<f64> = (1..=POPULATION).map(|k| k as f64).collect();
+        assert_eq!(fitness, expected);
+        assert_eq!(s.counters.evaluations as usize, POPULATION);
+        assert_eq!(s.counters.duplicate_evaluations, 0);
+    }
+
+    #[test]
+    fn runs_are_served_round_robin() {
+        let t0 = Instant::now();
+        let mut s = scheduler();
+        s.add_run(2, run(), ProfileKind::Original);
+        s.config.in_flight_per_slot = 1;
+        let (_, mut rx) = worker(&mut s, 2, t0);
+        let mut order = Vec::new();
+        for _ in 0..4 {
+            // One lease fits (2 slots x 1 in flight); dropping it frees the worker.
+            s.pump(t0);
+            let a = assigns(&mut rx).remove(0);
+            order.push(a.run_id);
+            let id = s.workers().next().unwrap().id;
+            s.disconnect(id);
+            let (_, next) = worker(&mut s, 2, t0);
+            rx = next;
+        }
+        assert_eq!(order, vec![1, 2, 1, 2]);
+    }
+
+    #[test]
+    fn batches_follow_the_measured_speed_within_the_limits() {
+        let t0 = Instant::now();
+        let mut s = scheduler();
+        let (w1, mut rx1) = worker(&mut s, 2, t0);
+        s.pump(t0);
+        let first = assigns(&mut rx1);
+        assert!(
+            first.iter().all(|a| a.genomes.len() == 2),
+            "slots before a speed is known"
+        );
+        // 2 genomes in 1 ms of CPU: 2000 genomes/s per slot, so a 0.25 s
+        // batch would hold 1000, capped by what the generation has left.
+        let mut r = answer(&first[0], 1.0);
+        r.busy_micros = 1000;
+        assert_eq!(s.result(w1, r, t0), ResultOutcome::Accepted);
+        let rate = s.workers().next().unwrap().rate.expect("measured");
+        assert!((rate - 2000.0).abs() < 1e-9, "{rate}");
+        // A new run's whole generation then fits one batch.
+        s.add_run(2, run(), ProfileKind::Corrected);
+        s.pump(t0);
+        let sizes: Vec<usize> = assigns(&mut rx1).iter().map(|a| a.genomes.len()).collect();
+        assert_eq!(sizes, vec![POPULATION]);
+        // At most max_batch, even for a fast worker.
+        s.config.max_batch = 5;
+        s.add_run(3, run(), ProfileKind::Corrected);
+        s.pump(t0);
+        let sizes: Vec<usize> = assigns(&mut rx1).iter().map(|a| a.genomes.len()).collect();
+        assert_eq!(sizes, vec![5, 5, 2]);
+        s.disconnect(w1);
+        let (_, mut rx2) = worker(&mut s, 2, t0);
+        s.pump(t0);
+        // A fresh worker has no speed yet: slots again.
+        let sizes: Vec<usize> = assigns(&mut rx2).iter().map(|a| a.genomes.len()).collect();
+        assert!(
+            sizes.iter().all(|&n| n <= 2) && sizes.contains(&2),
+            "{sizes:?}"
+        );
+    }
+}
