@@ -322,162 +322,56 @@ impl Population {
         cfg: &NeatConfig,
         method: Method,
     ) -> Result<(), ReproductionError> {
-        let mm = ModuleMutation::of(method);
-        // 1. Eliminate species whose target is 0.
+        self.eliminate_species_without_target(rng, cfg);
+        self.innovations.clear_tables();
+        let mut births = Births {
+            innovations: std::mem::take(&mut self.innovations),
+            next_genome: self.next_genome,
+            offspring: Vec::new(),
+        };
+        {
+            let index = self.index();
+            let parents = Parents::new(self, &index, cfg, ModuleMutation::of(method));
+            parents.asexual_offspring(rng, &mut births)?;
+            parents.sexual_offspring(rng, &mut births)?;
+        }
+        self.innovations = births.innovations;
+        self.next_genome = births.next_genome;
+        self.trim_to_elites();
+        self.add_offspring(births.offspring, cfg);
+        self.adjust_threshold(cfg);
+        Ok(())
+    }
+
+    /// Step 1: species whose target is 0 are eliminated (and the statistics
+    /// recomputed over the rest).
+    fn eliminate_species_without_target(&mut self, rng: &mut RunRng, cfg: &NeatConfig) {
         let before = self.species.len();
         self.species.retain(|s| s.target > 0);
         if self.species.len() != before {
             self.rebuild_list();
             self.statistics(rng, cfg);
         }
-        let index = self.index();
-        let fit = |id: u64| self.individuals[index[&id]].fitness();
-        let selectable =
-            |s: &Species| round_half_even(s.members.len() as f64 * cfg.selection).max(1);
-        let species_roulette = |rng: &mut RunRng, s: &Species| -> u64 {
-            let top = &s.members[..selectable(s)];
-            let total: f64 = top.iter().map(|&m| fit(m)).sum();
-            let t = rng.uniform() * total;
-            let mut cum = 0.0;
-            for &m in top {
-                cum += fit(m);
-                if t <= cum {
-                    return m;
-                }
-            }
-            top[top.len() - 1]
-        };
-        let pool: Vec<u64> = self
-            .species
-            .iter()
-            .flat_map(|s| s.members[..selectable(s)].iter().copied())
-            .collect();
-        let population_roulette = |rng: &mut RunRng| -> u64 {
-            let total: f64 = pool.iter().map(|&m| fit(m)).sum();
-            let t = rng.uniform() * total;
-            let mut cum = 0.0;
-            for &m in &pool {
-                cum += fit(m);
-                if t <= cum {
-                    return m;
-                }
-            }
-            pool[pool.len() - 1]
-        };
-        let second = |rng: &mut RunRng, p1: u64, draw: &dyn Fn(&mut RunRng) -> u64| -> u64 {
-            let mut p2 = draw(rng);
-            for _ in 1..cfg.parent_attempts {
-                if p2 != p1 {
-                    break;
-                }
-                p2 = draw(rng);
-            }
-            p2
-        };
+    }
 
-        // 2. Asexual offspring.
-        self.innovations.clear_tables();
-        let mut offspring: Vec<Individual> = Vec::new();
-        let mut next_genome = self.next_genome;
-        let asexual = |rng: &mut RunRng,
-                       inn: &mut Innovations,
-                       next: &mut u64,
-                       parent: u64,
-                       out: &mut Vec<Individual>| {
-            let p = &self.individuals[index[&parent]];
-            let mut d = Draft::of(&p.genome);
-            mutate(rng, &mut d, inn, cfg, mm);
-            let id = *next;
-            *next += 1;
-            let genome = d
-                .finish()
-                .map_err(|source| ReproductionError { id, source })?;
-            out.push(Individual {
-                id,
-                genome,
-                age: 0,
-                species: 0,
-                parent_species: [Some(p.species), None],
-                result: None,
-            });
-            Ok::<(), ReproductionError>(())
-        };
-        let mut inn = std::mem::take(&mut self.innovations);
-        for s in &self.species {
-            let (_, a, _) = offspring_counts(s.target, s.members.len(), cfg);
-            for _ in 0..a {
-                let parent = species_roulette(rng, s);
-                asexual(rng, &mut inn, &mut next_genome, parent, &mut offspring)?;
-            }
-        }
-        // 3. Sexual offspring.
-        for s in &self.species {
-            let (_, _, sexual) = offspring_counts(s.target, s.members.len(), cfg);
-            for _ in 0..sexual {
-                let (p1, p2) = if rng.uniform() < cfg.interspecies {
-                    let p1 = if s.members.len() == 1 {
-                        s.members[0]
-                    } else {
-                        species_roulette(rng, s)
-                    };
-                    (p1, second(rng, p1, &population_roulette))
-                } else {
-                    match s.members.len() {
-                        1 => (s.members[0], s.members[0]),
-                        2 => (s.members[0], s.members[1]),
-                        _ => {
-                            let p1 = species_roulette(rng, s);
-                            (
-                                p1,
-                                second(rng, p1, &|rng: &mut RunRng| species_roulette(rng, s)),
-                            )
-                        }
-                    }
-                };
-                if p1 == p2 {
-                    asexual(rng, &mut inn, &mut next_genome, p1, &mut offspring)?;
-                    continue;
-                }
-                let (a, b) = (&self.individuals[index[&p1]], &self.individuals[index[&p2]]);
-                let id = next_genome;
-                next_genome += 1;
-                let genome = crossover(
-                    rng,
-                    &a.genome,
-                    a.fitness(),
-                    &b.genome,
-                    b.fitness(),
-                    cfg.combine_disjoint_excess,
-                )
-                .map_err(|source| ReproductionError { id, source })?;
-                offspring.push(Individual {
-                    id,
-                    genome,
-                    age: 0,
-                    species: 0,
-                    parent_species: [Some(a.species), Some(b.species)],
-                    result: None,
-                });
-            }
-        }
-        self.innovations = inn;
-        self.next_genome = next_genome;
-        // 4. Trim to elites.
+    /// Step 4: every species keeps only its elites; species without elites go.
+    fn trim_to_elites(&mut self) {
         self.species.retain(|s| s.elites > 0);
         for s in self.species.iter_mut() {
             s.members.truncate(s.elites);
         }
         self.rebuild_list();
-        // 5. Add the offspring, speciating each (the list only grows here).
+    }
+
+    /// Step 5: the offspring join the list in birth order, each speciated
+    /// as it arrives (the list only grows here).
+    fn add_offspring(&mut self, offspring: Vec<Individual>, cfg: &NeatConfig) {
         let mut index = self.index();
         for o in offspring {
             index.insert(o.id, self.individuals.len());
             self.individuals.push(o);
             self.speciate(self.individuals.len() - 1, &index, cfg);
         }
-        // 6. Threshold adjustment.
-        self.adjust_threshold(cfg);
-        Ok(())
     }
 
     /// Step 6: move the threshold towards the target species count, or
@@ -581,6 +475,222 @@ impl Population {
             .map(Individual::fitness)
             .sum::<f64>()
             / self.individuals.len() as f64
+    }
+}
+
+/// What steps 2 and 3 produce: the offspring in birth order, with the
+/// innovation tables and the genome id counter they advanced.
+struct Births {
+    innovations: Innovations,
+    next_genome: u64,
+    offspring: Vec<Individual>,
+}
+
+impl Births {
+    /// The next genome id.
+    fn id(&mut self) -> u64 {
+        let id = self.next_genome;
+        self.next_genome += 1;
+        id
+    }
+}
+
+/// Parent selection over the current population (steps 2 and 3): roulette
+/// wheels over each species' selectable members and over the whole
+/// population's, and the two ways of making a child.
+struct Parents<'a> {
+    individuals: &'a [Individual],
+    index: &'a HashMap<u64, usize>,
+    species: &'a [Species],
+    /// Every species' selectable members, species in table order.
+    pool: Vec<u64>,
+    cfg: &'a NeatConfig,
+    mm: Option<ModuleMutation>,
+}
+
+impl<'a> Parents<'a> {
+    fn new(
+        p: &'a Population,
+        index: &'a HashMap<u64, usize>,
+        cfg: &'a NeatConfig,
+        mm: Option<ModuleMutation>,
+    ) -> Parents<'a> {
+        let mut parents = Parents {
+            individuals: &p.individuals,
+            index,
+            species: &p.species,
+            pool: Vec::new(),
+            cfg,
+            mm,
+        };
+        parents.pool = p
+            .species
+            .iter()
+            .flat_map(|s| s.members[..parents.selectable(s)].iter().copied())
+            .collect();
+        parents
+    }
+
+    fn individual(&self, id: u64) -> &'a Individual {
+        &self.individuals[self.index[&id]]
+    }
+
+    /// The members of a species that may be selected: the best
+    /// round-half-even(members x selection), at least one.
+    fn selectable(&self, s: &Species) -> usize {
+        round_half_even(s.members.len() as f64 * self.cfg.selection).max(1)
+    }
+
+    /// Fitness-proportionate choice among `ids` (one uniform draw).
+    fn roulette(&self, rng: &mut RunRng, ids: &[u64]) -> u64 {
+        let total: f64 = ids.iter().map(|&m| self.individual(m).fitness()).sum();
+        let t = rng.uniform() * total;
+        let mut cum = 0.0;
+        for &m in ids {
+            cum += self.individual(m).fitness();
+            if t <= cum {
+                return m;
+            }
+        }
+        ids[ids.len() - 1]
+    }
+
+    fn species_roulette(&self, rng: &mut RunRng, s: &Species) -> u64 {
+        self.roulette(rng, &s.members[..self.selectable(s)])
+    }
+
+    fn population_roulette(&self, rng: &mut RunRng) -> u64 {
+        self.roulette(rng, &self.pool)
+    }
+
+    /// A second parent: drawn again while it is the first, up to
+    /// `parent_attempts` draws in all.
+    fn second(&self, rng: &mut RunRng, p1: u64, draw: impl Fn(&mut RunRng) -> u64) -> u64 {
+        let mut p2 = draw(rng);
+        for _ in 1..self.cfg.parent_attempts {
+            if p2 != p1 {
+                break;
+            }
+            p2 = draw(rng);
+        }
+        p2
+    }
+
+    /// A mutated copy of `parent`.
+    fn mutant(
+        &self,
+        rng: &mut RunRng,
+        births: &mut Births,
+        parent: u64,
+    ) -> Result<(), ReproductionError> {
+        let p = self.individual(parent);
+        let mut d = Draft::of(&p.genome);
+        mutate(rng, &mut d, &mut births.innovations, self.cfg, self.mm);
+        let id = births.id();
+        let genome = d
+            .finish()
+            .map_err(|source| ReproductionError { id, source })?;
+        births.offspring.push(Individual {
+            id,
+            genome,
+            age: 0,
+            species: 0,
+            parent_species: [Some(p.species), None],
+            result: None,
+        });
+        Ok(())
+    }
+
+    /// The crossover child of two different parents.
+    fn child(
+        &self,
+        rng: &mut RunRng,
+        births: &mut Births,
+        p1: u64,
+        p2: u64,
+    ) -> Result<(), ReproductionError> {
+        let (a, b) = (self.individual(p1), self.individual(p2));
+        let id = births.id();
+        let genome = crossover(
+            rng,
+            &a.genome,
+            a.fitness(),
+            &b.genome,
+            b.fitness(),
+            self.cfg.combine_disjoint_excess,
+        )
+        .map_err(|source| ReproductionError { id, source })?;
+        births.offspring.push(Individual {
+            id,
+            genome,
+            age: 0,
+            species: 0,
+            parent_species: [Some(a.species), Some(b.species)],
+            result: None,
+        });
+        Ok(())
+    }
+
+    /// Step 2: each species' asexual offspring, species in table order,
+    /// each parent by the species roulette.
+    fn asexual_offspring(
+        &self,
+        rng: &mut RunRng,
+        births: &mut Births,
+    ) -> Result<(), ReproductionError> {
+        for s in self.species {
+            let (_, asexual, _) = offspring_counts(s.target, s.members.len(), self.cfg);
+            for _ in 0..asexual {
+                let parent = self.species_roulette(rng, s);
+                self.mutant(rng, births, parent)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Step 3: each species' sexual offspring. With probability
+    /// `interspecies` the second parent comes from the whole population;
+    /// a species of one or two members mates them without a draw; a child
+    /// whose parents are the same genome is a mutant instead.
+    fn sexual_offspring(
+        &self,
+        rng: &mut RunRng,
+        births: &mut Births,
+    ) -> Result<(), ReproductionError> {
+        for s in self.species {
+            let (_, _, sexual) = offspring_counts(s.target, s.members.len(), self.cfg);
+            for _ in 0..sexual {
+                let (p1, p2) = if rng.uniform() < self.cfg.interspecies {
+                    let p1 = if s.members.len() == 1 {
+                        s.members[0]
+                    } else {
+                        self.species_roulette(rng, s)
+                    };
+                    (
+                        p1,
+                        self.second(rng, p1, |rng| self.population_roulette(rng)),
+                    )
+                } else {
+                    match s.members.len() {
+                        1 => (s.members[0], s.members[0]),
+                        2 => (s.members[0], s.members[1]),
+                        _ => {
+                            let p1 = self.species_roulette(rng, s);
+                            (
+                                p1,
+                                self.second(rng, p1, |rng| self.species_roulette(rng, s)),
+                            )
+                        }
+                    }
+                };
+                if p1 == p2 {
+                    self.mutant(rng, births, p1)?;
+                } else {
+                    self.child(rng, births, p1, p2)?;
+                }
+            }
+        }
+        Ok(())
     }
 }
 
