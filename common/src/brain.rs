@@ -1,6 +1,6 @@
 //! A substrate brain: a dense weight matrix in summation order, two synchronous passes per step.
 //!
-//! `spec/evolution.md` section 2: every non-input neuron (hidden, the three
+//! `docs/spec/evolution.md` section 2: every non-input neuron (hidden, the three
 //! outputs, the optional preference neuron) computes
 //! `sigmoid(acc + bias)` with `acc = acc + v_src * w` over its incoming
 //! links in the order rangefinders, signal or pie slices, hidden neurons;
@@ -30,14 +30,14 @@
 
 use crate::profile::Scalar;
 
-/// Substrate passes per step (`spec/evolution.md` section 2).
+/// Substrate passes per step (`docs/spec/evolution.md` section 2).
 pub const PASSES_PER_STEP: usize = 2;
 /// SIMD lanes the target columns are grouped in.
 const LANES: usize = 4;
 /// Most targets of any substrate: 10 hidden, 3 outputs and the preference
-/// neuron (`spec/evolution.md` section 2 table), rounded up to [`LANES`].
+/// neuron (`docs/spec/evolution.md` section 2 table), rounded up to [`LANES`].
 pub const MAX_TARGETS: usize = 16;
-/// Most hidden neurons of any substrate (`spec/evolution.md` section 2 table).
+/// Most hidden neurons of any substrate (`docs/spec/evolution.md` section 2 table).
 pub const MAX_HIDDEN: usize = 10;
 
 /// One decoded brain.

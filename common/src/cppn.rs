@@ -1,6 +1,6 @@
 //! CPPN activation: the original's recursive query, compiled to a straight-line program.
 //!
-//! `spec/evolution.md` section 1: per query all values are cleared to 0
+//! `docs/spec/evolution.md` section 1: per query all values are cleared to 0
 //! (bias 1) and the inputs set; each output, in id order, is computed by
 //! depth-first recursion over its incoming links in ascending innovation
 //! order; a source that is on the recursion stack (a back edge, a

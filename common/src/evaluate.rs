@@ -1,7 +1,7 @@
 //! `evaluate(genome, domain, method, profile) -> Evaluation`: decode, simulate, score.
 //!
 //! A pure function: the same inputs give the same bits in any process
-//! (`spec/domains.md` section 1). The profile is chosen at run time and
+//! (`docs/spec/domains.md` section 1). The profile is chosen at run time and
 //! dispatched once to a monomorphised core.
 
 use serde::{Deserialize, Serialize};
@@ -13,7 +13,7 @@ use crate::names::{Domain, Method, ProfileKind};
 use crate::profile::{Corrected, Original, Profile};
 use crate::substrate::{Decoder, Layout, has_signal_input};
 
-/// Fitness below this (or NaN) is clamped to it by the evaluation (`spec/domains.md` section 1).
+/// Fitness below this (or NaN) is clamped to it by the evaluation (`docs/spec/domains.md` section 1).
 pub const MIN_FITNESS: f64 = 1e-7;
 
 /// The outcome of one evaluation (the JSON object of `worker eval`).

@@ -2,7 +2,7 @@
 //!
 //! Workers send it in Hello and the master refuses a mismatch, so a cluster
 //! whose machines compute different bits (another libm, another compiler's
-//! float code) can never fork a run's history (`shared/design/architecture.md`).
+//! float code) can never fork a run's history (`docs/design.md`, "Determinism").
 
 use sha2::{Digest, Sha256};
 

@@ -1,7 +1,6 @@
 //! The CPPN genome: its types, its JSON interchange form and its validation.
 //!
-//! The JSON form is the one of `shared/design/architecture.md` ("Genome
-//! JSON"). Module membership and output roles follow from position alone:
+//! The JSON form is the one of `docs/genome.md`. Module membership and output roles follow from position alone:
 //! outputs sorted by id, cut into groups of K (2: W, B; 3: W, B, P). The
 //! JSON's `module` and `role` labels are derived and must agree with that
 //! rule. A genome is first checked on its own ([`Genome::from_json`]:
@@ -31,7 +30,7 @@ pub enum NeuronKind {
     Hidden,
 }
 
-/// A CPPN activation function (`spec/evolution.md` section 1).
+/// A CPPN activation function (`docs/spec/evolution.md` section 1).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Activation {
@@ -46,7 +45,7 @@ pub enum Activation {
 }
 
 impl Activation {
-    /// All four, in the order of the add-node draw (`spec/neat.md` 5.5).
+    /// All four, in the order of the add-node draw (`docs/spec/neat.md` 5.5).
     pub const ALL: [Activation; 4] = [
         Activation::BipolarSigmoid,
         Activation::Gaussian,
@@ -74,7 +73,7 @@ pub enum InputName {
 }
 
 impl InputName {
-    /// The expected inputs for a domain and method (`spec/evolution.md` section 1).
+    /// The expected inputs for a domain and method (`docs/spec/evolution.md` section 1).
     pub fn expected(domain: Domain, method: Method) -> Vec<InputName> {
         let mut v = vec![InputName::X1, InputName::Y1, InputName::X2, InputName::Y2];
         if domain.has_z_input() {
@@ -297,7 +296,7 @@ pub struct Genome {
     module_width: usize,
 }
 
-/// The JSON form of a neuron (architecture.md).
+/// The JSON form of a neuron (docs/genome.md).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct NeuronJson {
@@ -653,7 +652,7 @@ impl Genome {
         self.output_count() / self.module_width
     }
 
-    /// The JSON form of architecture.md, with the derived module and role labels.
+    /// The JSON form of docs/genome.md, with the derived module and role labels.
     pub fn to_json(&self) -> String {
         serde_json::to_string(&self.json_form()).expect("genome JSON form always serialises")
     }

@@ -1,8 +1,8 @@
 //! The transcendental functions of evaluation, in one place, because they decide bits.
 //!
 //! Every exp, sin, cos, atan and atan2 in the evaluation core goes through
-//! this module (`shared/design/architecture.md`, "Rules of the house";
-//! `spec/domains.md` section 1). The goldens were computed with Debian 12's
+//! this module (`docs/design.md`, "What decides bits";
+//! `docs/spec/domains.md` section 1). The goldens were computed with Debian 12's
 //! glibc 2.36, which Rust's `f64::exp` and friends call on Linux. The
 //! default is the correctly rounded CORE-MATH library (`core-math` crate,
 //! cargo feature of the same name), which makes the bits independent of the

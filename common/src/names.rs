@@ -55,7 +55,7 @@ macro_rules! named_enum {
 }
 
 named_enum!(
-    /// The four evaluation domains (`spec/domains.md` sections 2 and 3).
+    /// The four evaluation domains (`docs/spec/domains.md` sections 2 and 3).
     Domain, "domain", "team_patrol, lone_patrol, dual_task, two_rooms", {
         /// Three patrol robots in the plus maze, with a return signal (2a).
         TeamPatrol => "team_patrol",
@@ -69,7 +69,7 @@ named_enum!(
 );
 
 named_enum!(
-    /// The eight methods (`spec/evolution.md` section 3).
+    /// The eight methods (`docs/spec/evolution.md` section 3).
     Method, "method", "1M, SPG, MT, 2M, 3M, MMP, MMR, MMD", {
         /// One module, one brain.
         OneModule => "1M",
@@ -91,7 +91,7 @@ named_enum!(
 );
 
 named_enum!(
-    /// Evaluation fidelity profile (`spec/domains.md` section 7).
+    /// Evaluation fidelity profile (`docs/spec/domains.md` section 7).
     ProfileKind, "profile", "corrected, original", {
         /// f64 arithmetic, true pi, the original's bugs fixed (the default).
         Corrected => "corrected",
@@ -110,7 +110,7 @@ impl Default for ProfileKind {
 
 impl Domain {
     /// Whether the CPPN has the z input (robot index - 1): team patrol only
-    /// (`spec/evolution.md` section 1).
+    /// (`docs/spec/evolution.md` section 1).
     pub fn has_z_input(self) -> bool {
         self == Domain::TeamPatrol
     }
@@ -121,7 +121,7 @@ impl Domain {
     }
 
     /// The S values of SPG's brains, one brain per value
-    /// (`spec/evolution.md` section 3, "Task divisions").
+    /// (`docs/spec/evolution.md` section 3, "Task divisions").
     pub fn spg_s_values(self) -> &'static [f64] {
         match self {
             Domain::TeamPatrol => &[-1.0, 1.0],
@@ -132,7 +132,7 @@ impl Domain {
 
     /// The number of tasks of the domain's task division, which is MT's
     /// module count: 3 legs' brains in lone patrol, 2 elsewhere
-    /// (`spec/evolution.md` section 3).
+    /// (`docs/spec/evolution.md` section 3).
     pub fn mt_modules(self) -> usize {
         match self {
             Domain::LonePatrol => 3,
@@ -140,7 +140,7 @@ impl Domain {
         }
     }
 
-    /// Robots in the team (`spec/domains.md` section 5).
+    /// Robots in the team (`docs/spec/domains.md` section 5).
     pub fn robots(self) -> usize {
         match self {
             Domain::TeamPatrol => 3,
@@ -149,7 +149,7 @@ impl Domain {
     }
 }
 
-/// How a robot's brains are chosen each step (`spec/evolution.md` section 3).
+/// How a robot's brains are chosen each step (`docs/spec/evolution.md` section 3).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Arbitration {
     /// One brain, always acting (1M).
@@ -190,7 +190,7 @@ impl Method {
         }
     }
 
-    /// Modules of an initial genome (`spec/neat.md` 5.3): 1M/SPG 1, MT 2
+    /// Modules of an initial genome (`docs/spec/neat.md` 5.3): 1M/SPG 1, MT 2
     /// (lone patrol 3), 2M 2, 3M 3, MM 1.
     pub fn initial_modules(self, domain: Domain) -> usize {
         match self {

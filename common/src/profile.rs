@@ -1,6 +1,6 @@
 //! The two fidelity profiles: the network scalar type and one hook per quirk.
 //!
-//! `spec/domains.md` section 7 lists every behaviour in which `original`
+//! `docs/spec/domains.md` section 7 lists every behaviour in which `original`
 //! (bit for bit the original experiment code, IEEE f32 where it used
 //! `float`) differs from `corrected` (f64, true pi, bugs fixed). Each row of
 //! that table is one item of [`Profile`] below, so the quirks live here and
@@ -16,7 +16,7 @@ use crate::names::ProfileKind;
 
 /// The number type of CPPNs and substrate brains: f64 (`corrected`) or f32
 /// (`original`). The activation functions are the profile's exact formulas
-/// (`spec/evolution.md` sections 1 and 2).
+/// (`docs/spec/evolution.md` sections 1 and 2).
 pub trait Scalar:
     Copy
     + Debug
@@ -51,11 +51,11 @@ pub trait Scalar:
     fn sigmoid(self) -> Self;
 }
 
-/// Slope of both sigmoids (`spec/evolution.md` sections 1 and 2).
+/// Slope of both sigmoids (`docs/spec/evolution.md` sections 1 and 2).
 pub const SIGMOID_SLOPE: f64 = 4.9;
-/// Width factor of the CPPN Gaussian (`spec/evolution.md` section 1).
+/// Width factor of the CPPN Gaussian (`docs/spec/evolution.md` section 1).
 pub const GAUSSIAN_SCALE: f64 = 2.5;
-/// Frequency factor of the CPPN sine (`spec/evolution.md` section 1).
+/// Frequency factor of the CPPN sine (`docs/spec/evolution.md` section 1).
 pub const SINE_SCALE: f64 = 2.0;
 
 impl Scalar for f64 {
@@ -92,7 +92,7 @@ impl Scalar for f64 {
     }
 }
 
-/// The original's f32 formulas (`spec/evolution.md` sections 1 and 2):
+/// The original's f32 formulas (`docs/spec/evolution.md` sections 1 and 2):
 /// f32 arithmetic, the transcendental in f64 on the widened argument.
 impl Scalar for f32 {
     const ZERO: Self = 0.0;
@@ -137,7 +137,7 @@ impl Scalar for f32 {
 /// A 2-D point in world coordinates (f64 in both profiles).
 pub type Point = (f64, f64);
 
-/// Which patrol action the discrete controller chose (`spec/domains.md` section 2).
+/// Which patrol action the discrete controller chose (`docs/spec/domains.md` section 2).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PatrolChoice {
     /// Drive forward, with the reflex.
@@ -150,14 +150,14 @@ pub enum PatrolChoice {
     Halt,
 }
 
-/// pi as the original wrote it for headings and team starts (`spec/domains.md` section 7).
+/// pi as the original wrote it for headings and team starts (`docs/spec/domains.md` section 7).
 #[allow(clippy::approx_constant)]
 pub const ORIGINAL_PI_HEADING: f64 = 3.14;
-/// pi as the original wrote it in the pie-slice bearing (`spec/domains.md` section 3).
+/// pi as the original wrote it in the pie-slice bearing (`docs/spec/domains.md` section 3).
 #[allow(clippy::approx_constant)]
 pub const ORIGINAL_PI_BEARING: f64 = 3.1415926;
 
-/// One evaluation fidelity profile (`spec/domains.md` section 7): the network
+/// One evaluation fidelity profile (`docs/spec/domains.md` section 7): the network
 /// scalar plus one hook per row of the profile table.
 pub trait Profile: Copy + Default + Debug + Send + Sync + 'static {
     /// Number type of CPPNs and brains.
@@ -166,29 +166,29 @@ pub trait Profile: Copy + Default + Debug + Send + Sync + 'static {
     const KIND: ProfileKind;
 
     /// Substrate x coordinates of a group of n, spread evenly from -1 to 1
-    /// (`spec/evolution.md` section 2), as network scalars.
+    /// (`docs/spec/evolution.md` section 2), as network scalars.
     fn substrate_xs(n: usize) -> Vec<Self::Net>;
     /// Substrate y coordinate written as the f64 literal `y`.
     fn substrate_y(y: f64) -> Self::Net {
         Self::Net::from_f64(y)
     }
-    /// Rangefinder angles, n spread evenly from a to b (`spec/domains.md` section 1).
+    /// Rangefinder angles, n spread evenly from a to b (`docs/spec/domains.md` section 1).
     fn rangefinder_angles(n: usize, a: f64, b: f64) -> Vec<f64>;
     /// The value of pi in degree conversions of headings and team starts.
     const HEADING_PI: f64;
-    /// Patrol turn increment tau (`spec/domains.md` section 2).
+    /// Patrol turn increment tau (`docs/spec/domains.md` section 2).
     fn patrol_tau(dt: f64, omega_num: f64, omega_den: f64) -> f64;
     /// The discrete patrol choice from outputs [left, forward, right].
     fn patrol_choice(o: [Self::Net; 3]) -> PatrolChoice;
-    /// Team-patrol start of robot r (`spec/domains.md` section 2a).
+    /// Team-patrol start of robot r (`docs/spec/domains.md` section 2a).
     fn team_start(r: usize, x: f64, y0: f64, spacing: f64) -> Point;
     /// Maze-robot continuous control: (v, heading change) from outputs
-    /// [o0, o1, o2] (`spec/domains.md` section 3).
+    /// [o0, o1, o2] (`docs/spec/domains.md` section 3).
     fn maze_control(o: [Self::Net; 3], speed: f64, turn: f64, dt: f64) -> (f64, f64);
     /// dt in the position update.
     fn move_dt(dt: f64) -> f64;
     /// The index of the pie slice (0 front, 1 right, 2 back, 3 left) that
-    /// holds goal g seen from p with heading h (`spec/domains.md` section 3).
+    /// holds goal g seen from p with heading h (`docs/spec/domains.md` section 3).
     fn pie_slice(g: Point, p: Point, h: f64) -> usize;
     /// The pie target of step 1, if the profile overrides it:
     /// `original` uses (395, 184) in the dual task, (100, 100) in two rooms.
@@ -223,7 +223,7 @@ pub struct Corrected;
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Original;
 
-/// `x_k = a + k * ((b - a) / (n - 1))` in f64 (`spec/domains.md` section 1);
+/// `x_k = a + k * ((b - a) / (n - 1))` in f64 (`docs/spec/domains.md` section 1);
 /// a group of one sits at the midpoint of a and b.
 pub fn spread_exact(n: usize, a: f64, b: f64) -> Vec<f64> {
     if n == 1 {
@@ -250,7 +250,7 @@ pub fn spread_accumulated(n: usize, a: f64, b: f64) -> Vec<f64> {
 }
 
 /// The pie-slice boundaries in degrees: front [315, 45), right [45, 135),
-/// back [135, 225), left [225, 315) (`spec/domains.md` section 3).
+/// back [135, 225), left [225, 315) (`docs/spec/domains.md` section 3).
 pub const PIE_BOUNDS: [f64; 4] = [315.0, 45.0, 135.0, 225.0];
 
 impl Profile for Corrected {
@@ -329,9 +329,9 @@ impl Profile for Corrected {
     const NEGATIVE_SCORE_FLOOR: f64 = 1e-5;
 }
 
-/// The first-step pie target of the original's dual task (`spec/domains.md` section 7).
+/// The first-step pie target of the original's dual task (`docs/spec/domains.md` section 7).
 pub const ORIGINAL_FIRST_PIE_DUAL: Point = (395.0, 184.0);
-/// The first-step pie target of the original's two rooms (`spec/domains.md` section 7).
+/// The first-step pie target of the original's two rooms (`docs/spec/domains.md` section 7).
 pub const ORIGINAL_FIRST_PIE_TWO_ROOMS: Point = (100.0, 100.0);
 
 impl Profile for Original {
@@ -394,7 +394,7 @@ impl Profile for Original {
     fn move_dt(dt: f64) -> f64 {
         (dt as f32) as f64
     }
-    /// The original's rotation-and-atan bearing (`spec/domains.md` section 3).
+    /// The original's rotation-and-atan bearing (`docs/spec/domains.md` section 3).
     #[inline]
     fn pie_slice(g: Point, p: Point, h: f64) -> usize {
         let a = (-h as f32) as f64;
@@ -470,7 +470,7 @@ mod tests {
 
     #[test]
     fn original_substrate_xs_match_the_spec_values() {
-        // spec/evolution.md section 2, f32 accumulated coordinates.
+        // docs/spec/evolution.md section 2, f32 accumulated coordinates.
         let x6: Vec<f64> = Original::substrate_xs(6)
             .iter()
             .map(|&v| v as f64)
@@ -516,7 +516,7 @@ mod tests {
 
     #[test]
     fn rangefinder_angles_match_the_spec_values() {
-        // spec/domains.md sections 2 and 3.
+        // docs/spec/domains.md sections 2 and 3.
         assert_eq!(
             Corrected::rangefinder_angles(6, -1.3398, 1.3398),
             [

@@ -1,6 +1,6 @@
 //! Each run's own random generator: ChaCha8 seeded from the run's identity.
 //!
-//! `shared/design/architecture.md` ("Determinism"): the seed is
+//! `docs/design.md` ("Determinism"): the seed is
 //! `k = splitmix64` folded over (experiment seed, domain name, method name,
 //! replicate number), names rather than indices so adding a method never
 //! renumbers the others; a uniform draw is `(next_u64 >> 11) * 2^-53`. The
@@ -96,7 +96,7 @@ impl RunRng {
         (self.inner.next_u64() >> 11) as f64 * UNIT
     }
 
-    /// An integer draw below n: `floor(u * n)` (`spec/neat.md` 5.2).
+    /// An integer draw below n: `floor(u * n)` (`docs/spec/neat.md` 5.2).
     #[inline]
     pub fn below(&mut self, n: usize) -> usize {
         ((self.uniform() * n as f64).floor() as usize).min(n.saturating_sub(1))

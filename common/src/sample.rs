@@ -1,14 +1,14 @@
-//! Deterministic genomes: the initial genome of `spec/neat.md` 5.3, and
+//! Deterministic genomes: the initial genome of `docs/spec/neat.md` 5.3, and
 //! pseudo-random evolved-looking genomes for benchmarks and the fingerprint.
 
 use crate::genome::{Activation, Genome, GenomeLimits, InputName, Link, Neuron, NeuronKind};
 use crate::names::{Domain, Method};
 use crate::rng::{RunRng, run_seed};
 
-/// Half the CPPN weight range: weights lie in [-1.5, 1.5] (`spec/evolution.md` section 1).
+/// Half the CPPN weight range: weights lie in [-1.5, 1.5] (`docs/spec/evolution.md` section 1).
 pub const WEIGHT_RANGE_HALF: f64 = 1.5;
 
-/// The ids of an initial genome (`spec/neat.md` 5.3): bias 0, inputs 1..=I,
+/// The ids of an initial genome (`docs/spec/neat.md` 5.3): bias 0, inputs 1..=I,
 /// outputs I+1..=I+O, and the next innovation id `1 + I + O + (1+I)*O`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct InitialIds {
@@ -38,7 +38,7 @@ impl InitialIds {
     }
 }
 
-/// An initial genome (`spec/neat.md` 5.3): bias and every input linked to
+/// An initial genome (`docs/spec/neat.md` 5.3): bias and every input linked to
 /// every output, target-major; per link one throw-away draw, then the weight
 /// `3u - 1.5`. `modules` is normally `method.initial_modules(domain)`.
 pub fn initial_genome_with(

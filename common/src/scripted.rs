@@ -1,6 +1,6 @@
 //! Scripted (non-neural) controllers that act through the robots' own effectors.
 //!
-//! `spec/domains.md` section 6: a waypoint follower steers a patrol robot
+//! `docs/spec/domains.md` section 6: a waypoint follower steers a patrol robot
 //! through one-hot outputs [left, forward, right] into the discrete action
 //! (reflex included) and a maze robot through outputs in [0, 1] into the
 //! continuous control. They read the true pose, not the sensors, so they

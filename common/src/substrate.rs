@@ -1,6 +1,6 @@
 //! Substrate layouts and decoding: one CPPN query per point pair, shared by every module.
 //!
-//! `spec/evolution.md` section 2. Neurons sit at fixed coordinates per
+//! `docs/spec/evolution.md` section 2. Neurons sit at fixed coordinates per
 //! domain (rangefinders at y = -1, signal or pie slices, hidden at y = 0,
 //! outputs at y = 1, preference at (0, 0.8)). A module's brain has a link
 //! s -> t when `|W(s, t)| > 0.2`, weight `((|W| - 0.2) / 0.8) * 3 * sign(W)`;
@@ -15,7 +15,7 @@ use crate::cppn::{Cppn, Program, QueryPoint};
 use crate::names::{Domain, Method};
 use crate::profile::{Profile, Scalar};
 
-/// Substrate link expression threshold on |W| (`spec/evolution.md` section 2).
+/// Substrate link expression threshold on |W| (`docs/spec/evolution.md` section 2).
 pub const WEIGHT_THRESHOLD: f64 = 0.2;
 /// Divisor of the thresholded weight, `1 - WEIGHT_THRESHOLD` as written (section 2).
 pub const WEIGHT_SPAN: f64 = 0.8;
@@ -38,11 +38,11 @@ pub const Y_HIDDEN: f64 = 0.0;
 pub const Y_OUTPUTS: f64 = 1.0;
 /// Position of the preference neuron (section 2 table).
 pub const PREFERENCE_POSITION: (f64, f64) = (0.0, 0.8);
-/// Rangefinders of the patrol robot (section 2 table; `spec/domains.md` 2).
+/// Rangefinders of the patrol robot (section 2 table; `docs/spec/domains.md` 2).
 pub const PATROL_RANGEFINDERS: usize = 6;
 /// Hidden neurons of the patrol substrates (section 2 table).
 pub const PATROL_HIDDEN: usize = 9;
-/// Rangefinders of the maze robot (section 2 table; `spec/domains.md` 3).
+/// Rangefinders of the maze robot (section 2 table; `docs/spec/domains.md` 3).
 pub const MAZE_RANGEFINDERS: usize = 5;
 /// Pie slices of the maze robot (section 2 table).
 pub const PIE_SLICES: usize = 4;
@@ -115,7 +115,7 @@ impl<N: Scalar> Layout<N> {
 
 /// Whether the substrate has the team-patrol signal input: team patrol with
 /// 1M, 2M, 3M or MM; MT and SPG switch brains at the signal instead
-/// (`spec/domains.md` section 2a).
+/// (`docs/spec/domains.md` section 2a).
 pub fn has_signal_input(domain: Domain, method: Method) -> bool {
     domain == Domain::TeamPatrol && !matches!(method, Method::Mt | Method::Spg)
 }

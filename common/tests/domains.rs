@@ -1,4 +1,4 @@
-//! The checks of `spec/domains.md` section 6, in both profiles: walls hold,
+//! The checks of `docs/spec/domains.md` section 6, in both profiles: walls hold,
 //! a hand-computed rangefinder reading, scripted waypoint followers reach
 //! their scores through the robots' own effectors, and a robot that does
 //! not move gets the closed-form score.
@@ -311,7 +311,7 @@ fn hand_computed_rangefinder_and_pie_slice_at_a_known_pose() {
 
 #[test]
 fn lone_patrol_robot_that_never_moves_gets_the_closed_form_score() {
-    // 2425 additions of 1 - manh(H, W)/300, manh = 167.66875 (spec/domains.md section 6).
+    // 2425 additions of 1 - manh(H, W)/300, manh = 167.66875 (docs/spec/domains.md section 6).
     let manh = manhattan(HOME, WEST);
     assert_eq!(manh, 167.66875);
     let mut sum = 0.0f64;

@@ -1,5 +1,5 @@
-//! Genome JSON and validation: every rule of the architecture's genome
-//! section gives a precise error naming the neuron or link, and no input
+//! Genome JSON and validation: every rule of docs/genome.md
+//! gives a precise error naming the neuron or link, and no input
 //! (truncated, garbage, hostile) panics.
 
 use common::genome::{Genome, GenomeError, GenomeLimits};

@@ -21,9 +21,9 @@ use tokio::sync::mpsc;
 use crate::neat::population::EvalResult;
 use crate::run::Run;
 
-/// A batch failing on this many different workers pauses its run (architecture.md).
+/// A batch failing on this many different workers pauses its run (docs/design.md).
 pub const FAILURES_TO_PAUSE: usize = 3;
-/// A worker silent for this many heartbeat intervals is gone (architecture.md).
+/// A worker silent for this many heartbeat intervals is gone (docs/design.md).
 pub const MISSED_HEARTBEATS: u32 = 3;
 
 /// The scheduler's knobs.
@@ -31,7 +31,7 @@ pub const MISSED_HEARTBEATS: u32 = 3;
 pub struct SchedulerConfig {
     /// Heartbeat interval announced to workers.
     pub heartbeat: Duration,
-    /// Shortest lease deadline (architecture.md: at least 30 s).
+    /// Shortest lease deadline (docs/design.md: at least 30 s).
     pub min_deadline: Duration,
     /// Deadline as a multiple of the batch's expected time.
     pub deadline_factor: f64,

@@ -28,7 +28,7 @@ struct Cli {
 enum Command {
     /// Evaluate one genome JSON file and print the evaluation as JSON.
     Eval {
-        /// Genome JSON file (the interchange form of docs/architecture).
+        /// Genome JSON file (the interchange form of docs/genome.md).
         #[arg(long)]
         genome: PathBuf,
         /// team_patrol, lone_patrol, dual_task or two_rooms.

@@ -1,6 +1,6 @@
 //! Dual task: a hallway to navigate and a field to forage, fitness averaged.
 //!
-//! `spec/domains.md` section 3a. Two environments of 225 steps at dt 0.2,
+//! `docs/spec/domains.md` section 3a. Two environments of 225 steps at dt 0.2,
 //! the whole brain state cleared between them; collisions never end an
 //! environment. MT and SPG use brain 0 in the hallway and brain 1 in foraging.
 

@@ -1,4 +1,4 @@
-//! World geometry with the exact formulas of `spec/domains.md` section 1.
+//! World geometry with the exact formulas of `docs/spec/domains.md` section 1.
 //!
 //! The rangefinder and collision tests are written out by hand, in the
 //! spec's operation order, because that order fixes the rounding and the

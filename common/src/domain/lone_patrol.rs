@@ -1,6 +1,6 @@
 //! Lone patrol: one robot visits W, E and N in order, then returns home.
 //!
-//! `spec/domains.md` section 2b. Every step adds 1 per reached target plus
+//! `docs/spec/domains.md` section 2b. Every step adds 1 per reached target plus
 //! a distance reward towards the first unreached one, so finishing early
 //! pays. MT and SPG switch brains per leg (W -> 1, E -> 2, N -> 1).
 

@@ -1,6 +1,6 @@
 //! The maze robot of the dual task and two rooms: rangefinders, pie slices, continuous control.
 //!
-//! `spec/domains.md` section 3: a disc of radius 10.5 with five
+//! `docs/spec/domains.md` section 3: a disc of radius 10.5 with five
 //! rangefinders, four binary pie slices towards a goal, and continuous
 //! speed and turn outputs (no reflex).
 

@@ -3,7 +3,7 @@
 //!
 //! One domain per file, each with the same shape: geometry, start state,
 //! the step loop in the spec's order (sense, think, act, move, collide,
-//! score), and the fitness (`spec/domains.md` sections 1-3).
+//! score), and the fitness (`docs/spec/domains.md` sections 1-3).
 
 pub mod dual_task;
 pub mod geometry;
@@ -19,7 +19,7 @@ use crate::profile::Scalar;
 use geometry::{Point, WallGrid, collides, wrap};
 
 /// Rangefinder readings at or below this (after scaling) read 0, and the
-/// reflex treats them as close (`spec/domains.md` section 2).
+/// reflex treats them as close (`docs/spec/domains.md` section 2).
 pub const RANGE_CUTOFF: f64 = 0.25;
 
 /// The scaled rangefinder input: `(d - radius) / scale`, capped at 1, then 0
@@ -37,7 +37,7 @@ pub fn range_input<N: Scalar>(d: f64, radius: f64, scale: f64) -> N {
     s
 }
 
-/// Most rangefinders of any robot (the patrol robot's six, `spec/domains.md` section 2).
+/// Most rangefinders of any robot (the patrol robot's six, `docs/spec/domains.md` section 2).
 pub const MAX_RANGEFINDERS: usize = 6;
 
 /// The last sines and cosines a body computed, by the heading's bits: the

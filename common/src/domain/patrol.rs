@@ -1,6 +1,6 @@
 //! The patrol robot and the plus maze, shared by team and lone patrol.
 //!
-//! `spec/domains.md` section 2: a disc of radius 6.5 with six
+//! `docs/spec/domains.md` section 2: a disc of radius 6.5 with six
 //! rangefinders, driven by a discrete choice of left, forward or right
 //! with a wall-avoiding reflex on forward.
 

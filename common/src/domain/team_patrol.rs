@@ -1,6 +1,6 @@
 //! Team patrol: three robots visit W, N and E, then return home after the signal.
 //!
-//! `spec/domains.md` section 2a. All robots share one genome; robot r's
+//! `docs/spec/domains.md` section 2a. All robots share one genome; robot r's
 //! brains are decoded with z = r - 1. Fitness is sampled every 30 steps:
 //! before the signal it rewards having some robot near each target; from the
 //! signal sample on it rewards each robot's return towards home.

@@ -1,6 +1,6 @@
 //! Two rooms: fifteen waypoints through a bottom room, a hallway and a top room.
 //!
-//! `spec/domains.md` section 3b. The pie slices point at the current
+//! `docs/spec/domains.md` section 3b. The pie slices point at the current
 //! waypoint, except that invisible breadcrumbs keep them on the entrance;
 //! the first collision ends the episode. MT and SPG use brain 0 in the
 //! hallway band and brain 1 in the rooms.
@@ -49,7 +49,7 @@ pub const SCORE_DIVISOR: f64 = 16.0;
 /// The hallway band for MT/SPG: brain 0 while `465 < y < 716` (section 3b).
 pub const BAND: (f64, f64) = (465.0, 716.0);
 
-/// The walls: the two rooms, then the hallway's 16 segments of `hallway.tsv` (section 3b).
+/// The walls: the two rooms, then the hallway's 16 segments of `docs/spec/hallway.tsv` (section 3b).
 // The hallway values are the spec's exact decimals (f32 values printed in full);
 // they are kept digit for digit so that `grep` finds them in both places.
 #[allow(clippy::excessive_precision)]

@@ -1,14 +1,14 @@
 //! The NEAT parameters, typed, with the paper's values as defaults and checked on load.
 //!
-//! Every number is from `spec/neat.md` 5.1 (and 5.5 for the operators);
+//! Every number is from `docs/spec/neat.md` 5.1 (and 5.5 for the operators);
 //! the defaults reproduce the paper's experiments.
 
 use common::{Domain, Method};
 use serde::{Deserialize, Serialize};
 
-/// Population of the patrol domains (`spec/neat.md` 5.1).
+/// Population of the patrol domains (`docs/spec/neat.md` 5.1).
 pub const PATROL_POPULATION: usize = 500;
-/// Population of the dual task and two rooms (`spec/neat.md` 5.1).
+/// Population of the dual task and two rooms (`docs/spec/neat.md` 5.1).
 pub const MAZE_POPULATION: usize = 300;
 /// The largest population accepted, far above the paper's 500.
 pub const MAX_POPULATION: usize = 100_000;
@@ -22,7 +22,7 @@ pub fn paper_population(domain: Domain) -> usize {
     }
 }
 
-/// Weights of the asexual operators (`spec/neat.md` 5.5). The module
+/// Weights of the asexual operators (`docs/spec/neat.md` 5.5). The module
 /// mutation weight applies to MM methods when the gate is open.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -48,7 +48,7 @@ impl Default for OperatorWeights {
     }
 }
 
-/// Every NEAT parameter (`spec/neat.md` 5.1).
+/// Every NEAT parameter (`docs/spec/neat.md` 5.1).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct NeatConfig {

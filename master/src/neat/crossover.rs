@@ -1,4 +1,4 @@
-//! Crossover of two parents (`spec/neat.md` 5.6), copying genes so parents never change.
+//! Crossover of two parents (`docs/spec/neat.md` 5.6), copying genes so parents never change.
 
 use rustc_hash::FxHashMap as HashMap;
 
@@ -7,7 +7,7 @@ use common::rng::RunRng;
 
 use super::mutate::Draft;
 
-/// Probability that a matched gene comes from parent 1 (`u <= 0.5`, `spec/neat.md` 5.6).
+/// Probability that a matched gene comes from parent 1 (`u <= 0.5`, `docs/spec/neat.md` 5.6).
 pub const MATCHED_FROM_FIRST: f64 = 0.5;
 /// Probability that parent 1 dominates when the fitnesses are equal.
 pub const TIE_FIRST_DOMINANT: f64 = 0.5;

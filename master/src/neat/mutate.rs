@@ -1,7 +1,7 @@
-//! Asexual mutation: exactly one operator per offspring (`spec/neat.md` 5.5, section 4).
+//! Asexual mutation: exactly one operator per offspring (`docs/spec/neat.md` 5.5, section 4).
 //!
 //! Operators work on a [`Draft`] (the genome's neuron and link lists) and
-//! draw from the run's generator in the order of `spec/neat.md` 5.2.
+//! draw from the run's generator in the order of `docs/spec/neat.md` 5.2.
 //! Structural ids come from [`Innovations`]: add node and add link reuse
 //! ids for the same change within a generation; module mutation always
 //! takes fresh ids.
@@ -14,21 +14,21 @@ use serde::{Deserialize, Serialize};
 
 use super::config::NeatConfig;
 
-/// The weight-mutation schemes' roulette weights (`spec/neat.md` 5.5): jiggle
+/// The weight-mutation schemes' roulette weights (`docs/spec/neat.md` 5.5): jiggle
 /// each link with p 0.5, with p 0.1, one link; reset each link with p 0.1, one link.
 pub const SCHEME_WEIGHTS: [f64; 5] = [0.125, 0.125, 0.125, 0.5, 0.125];
 /// Per-link probability of the first jiggle scheme.
 pub const JIGGLE_MANY: f64 = 0.5;
 /// Per-link probability of the second jiggle scheme and of the reset scheme.
 pub const PER_LINK_FEW: f64 = 0.1;
-/// MM(P) links weigh 1.0 (`spec/evolution.md` section 4).
+/// MM(P) links weigh 1.0 (`docs/spec/evolution.md` section 4).
 pub const MMP_WEIGHT: f64 = 1.0;
-/// Add node's link into the new neuron weighs 1.0 (`spec/neat.md` 5.5).
+/// Add node's link into the new neuron weighs 1.0 (`docs/spec/neat.md` 5.5).
 pub const SPLIT_IN_WEIGHT: f64 = 1.0;
 /// Outputs per MM module: W, B, P.
 pub const MM_MODULE_WIDTH: usize = 3;
 
-/// Roulette over weights (`spec/neat.md` 5.2): `t = u * sum(w)`, the first i
+/// Roulette over weights (`docs/spec/neat.md` 5.2): `t = u * sum(w)`, the first i
 /// whose running sum satisfies `t <= cum_i`; an entry of weight 0 is never taken.
 pub fn roulette(rng: &mut RunRng, weights: &[f64]) -> usize {
     let total: f64 = weights.iter().sum();
@@ -178,7 +178,7 @@ impl ModuleMutation {
     }
 }
 
-/// The module-mutation gate (`spec/neat.md` section 4): `H + 1 >= O`.
+/// The module-mutation gate (`docs/spec/neat.md` section 4): `H + 1 >= O`.
 pub fn module_gate_open(d: &Draft) -> bool {
     d.hidden() + 1 >= d.output_ids().len()
 }
@@ -196,7 +196,7 @@ pub enum Operator {
     Module,
 }
 
-/// Applies exactly one operator to `d` (`spec/neat.md` 5.5) and returns it.
+/// Applies exactly one operator to `d` (`docs/spec/neat.md` 5.5) and returns it.
 pub fn mutate(
     rng: &mut RunRng,
     d: &mut Draft,
@@ -242,7 +242,7 @@ pub fn mutate(
     }
 }
 
-/// A weight mutation: the scheme roulette, then that scheme's draws (`spec/neat.md` 5.5).
+/// A weight mutation: the scheme roulette, then that scheme's draws (`docs/spec/neat.md` 5.5).
 pub fn mutate_weights(rng: &mut RunRng, d: &mut Draft, cfg: &NeatConfig) {
     if d.links.is_empty() {
         return;
@@ -360,7 +360,7 @@ pub fn add_link(rng: &mut RunRng, d: &mut Draft, inn: &mut Innovations, cfg: &Ne
     false
 }
 
-/// Module mutation (`spec/neat.md` section 4): copies a random whole module
+/// Module mutation (`docs/spec/neat.md` section 4): copies a random whole module
 /// into new W, B, P outputs with fresh ids (neuron, then its links, per role).
 /// MM(R)'s weights are `u * (2 * new_link_range) - new_link_range`.
 pub fn module_mutation(

@@ -1,6 +1,6 @@
-//! The population and one NEAT generation, step by step as `spec/neat.md` 5.4 says.
+//! The population and one NEAT generation, step by step as `docs/spec/neat.md` 5.4 says.
 //!
-//! With this project's departures (`spec/neat.md`, last list): one
+//! With this project's departures (`docs/spec/neat.md`, last list): one
 //! generator, species walked in ascending id, stable member sorts,
 //! population roulette over selectable genomes only, stagnation flags
 //! cleared on improvement, crossover copies genes and keeps all of parent
@@ -110,7 +110,7 @@ pub fn offspring_counts(t: usize, members: usize, cfg: &NeatConfig) -> (usize, u
     (e, a, t - e - a)
 }
 
-/// Largest-remainder apportionment of `n` over weights (`spec/neat.md`,
+/// Largest-remainder apportionment of `n` over weights (`docs/spec/neat.md`,
 /// departures): floors, then +1 to the largest fractional parts, ties in order.
 pub fn apportion(weights: &[f64], n: usize) -> Vec<usize> {
     let total: f64 = weights.iter().sum();
@@ -140,7 +140,7 @@ fn search_order(species: &[Species], parents: &[Option<u64>; 2]) -> Vec<usize> {
 }
 
 impl Population {
-    /// N initial genomes (`spec/neat.md` 5.3), ids 0..N-1, not yet evaluated.
+    /// N initial genomes (`docs/spec/neat.md` 5.3), ids 0..N-1, not yet evaluated.
     pub fn initial(
         rng: &mut RunRng,
         cfg: &NeatConfig,

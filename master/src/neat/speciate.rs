@@ -1,4 +1,4 @@
-//! Compatibility distance and species (`spec/neat.md` 5.7).
+//! Compatibility distance and species (`docs/spec/neat.md` 5.7).
 
 use common::genome::Genome;
 use serde::{Deserialize, Serialize};
@@ -82,7 +82,7 @@ impl Species {
     }
 }
 
-/// `.NET Math.Round`: half to even (`spec/neat.md` 5.1).
+/// `.NET Math.Round`: half to even (`docs/spec/neat.md` 5.1).
 pub fn round_half_even(x: f64) -> usize {
     x.round_ties_even().max(0.0) as usize
 }

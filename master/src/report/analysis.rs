@@ -1,7 +1,7 @@
 //! The numbers of the paper's analysis for one experiment: fitness curves
 //! with 95% confidence bands (Figure 4), the per-domain Kruskal-Wallis and
 //! Bonferroni-corrected pairwise Mann-Whitney tests (Table I), and the
-//! brains-used analysis (`spec/evolution.md` section 6).
+//! brains-used analysis (`docs/spec/evolution.md` section 6).
 
 use common::{Domain, Method};
 use serde::Serialize;
@@ -12,9 +12,9 @@ use super::stats::{self, KruskalWallis};
 use crate::run::RunState;
 
 /// The dual task's maximum fitness; the paper compares the generations
-/// needed to reach it (`spec/evolution.md` section 6).
+/// needed to reach it (`docs/spec/evolution.md` section 6).
 pub const DUAL_TASK_SOLVED: f64 = 1.0;
-/// Confidence level of the figures' bands (`spec/evolution.md` section 6).
+/// Confidence level of the figures' bands (`docs/spec/evolution.md` section 6).
 pub const CONFIDENCE: f64 = 0.95;
 /// Significance marks of Table I: bold below this...
 pub const STRONG: f64 = 0.01;

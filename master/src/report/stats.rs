@@ -1,4 +1,4 @@
-//! The paper's statistics (`spec/evolution.md` section 6): Kruskal-Wallis
+//! The paper's statistics (`docs/spec/evolution.md` section 6): Kruskal-Wallis
 //! over the methods, then pairwise two-tailed Mann-Whitney U tests,
 //! Bonferroni-corrected.
 //!
@@ -253,7 +253,7 @@ mod tests {
 
     #[test]
     fn two_separated_samples_of_30_give_the_papers_smallest_p() {
-        // spec/evolution.md section 6: 28 * 2 / C(60, 30) = 4.7e-16.
+        // docs/spec/evolution.md section 6: 28 * 2 / C(60, 30) = 4.7e-16.
         let a: Vec<f64> = (0..30).map(f64::from).collect();
         let b: Vec<f64> = (30..60).map(f64::from).collect();
         let m = mann_whitney(&a, &b);
