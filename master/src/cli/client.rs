@@ -105,23 +105,24 @@ pub(super) async fn watch(run: u64, c: &ClientArgs) -> anyhow::Result<()> {
 
 /// Cancels a run and prints its status.
 pub(super) async fn cancel(run: u64, c: &ClientArgs) -> anyhow::Result<()> {
-    let r = connect(c)
-        .await?
-        .cancel_run(v1::CancelRunRequest { run_id: run })
-        .await
-        .map_err(client::ClientError::from)?;
-    out!("{}", status_table(&[r.into_inner()]))?;
-    Ok(())
+    let mut c = connect(c).await?;
+    let status = c.cancel_run(v1::CancelRunRequest { run_id: run }).await;
+    print_status(status)
 }
 
 /// Resumes a paused or cancelled run and prints its status.
 pub(super) async fn resume(run: u64, c: &ClientArgs) -> anyhow::Result<()> {
-    let r = connect(c)
-        .await?
-        .resume_run(v1::ResumeRunRequest { run_id: run })
-        .await
-        .map_err(client::ClientError::from)?;
-    out!("{}", status_table(&[r.into_inner()]))?;
+    let mut c = connect(c).await?;
+    let status = c.resume_run(v1::ResumeRunRequest { run_id: run }).await;
+    print_status(status)
+}
+
+/// Prints the run status a mutating call answered with.
+fn print_status(
+    answer: Result<tonic::Response<v1::RunStatus>, tonic::Status>,
+) -> anyhow::Result<()> {
+    let status = answer.map_err(client::ClientError::from)?.into_inner();
+    out!("{}", status_table(&[status]))?;
     Ok(())
 }
 

@@ -493,6 +493,18 @@ impl Births {
         self.next_genome += 1;
         id
     }
+
+    /// A newborn: age 0, not yet speciated or evaluated.
+    fn push(&mut self, id: u64, genome: Genome, parent_species: [Option<u64>; 2]) {
+        self.offspring.push(Individual {
+            id,
+            genome,
+            age: 0,
+            species: 0,
+            parent_species,
+            result: None,
+        });
+    }
 }
 
 /// Parent selection over the current population (steps 2 and 3): roulette
@@ -590,14 +602,7 @@ impl<'a> Parents<'a> {
         let genome = d
             .finish()
             .map_err(|source| ReproductionError { id, source })?;
-        births.offspring.push(Individual {
-            id,
-            genome,
-            age: 0,
-            species: 0,
-            parent_species: [Some(p.species), None],
-            result: None,
-        });
+        births.push(id, genome, [Some(p.species), None]);
         Ok(())
     }
 
@@ -620,14 +625,7 @@ impl<'a> Parents<'a> {
             self.cfg.combine_disjoint_excess,
         )
         .map_err(|source| ReproductionError { id, source })?;
-        births.offspring.push(Individual {
-            id,
-            genome,
-            age: 0,
-            species: 0,
-            parent_species: [Some(a.species), Some(b.species)],
-            result: None,
-        });
+        births.push(id, genome, [Some(a.species), Some(b.species)]);
         Ok(())
     }
 

@@ -88,6 +88,26 @@ pub struct ExperimentData {
 }
 
 impl ExperimentData {
+    /// An experiment from its stored row's fields, its parsed spec and its runs.
+    fn new(
+        id: u64,
+        name: String,
+        seed: u64,
+        toml: String,
+        spec: &ExperimentSpec,
+        runs: Vec<RunData>,
+    ) -> ExperimentData {
+        ExperimentData {
+            id,
+            name,
+            seed,
+            profile: spec.profile,
+            stop_at_fitness: spec.stop_at_fitness,
+            toml,
+            runs,
+        }
+    }
+
     /// Loads an experiment from an open store.
     pub fn from_store(store: &Store, id: u64) -> Result<ExperimentData, LoadError> {
         let exp = store
@@ -118,15 +138,9 @@ impl ExperimentData {
                 champion,
             });
         }
-        Ok(ExperimentData {
-            id,
-            name: exp.name,
-            seed: exp.seed,
-            profile: spec.profile,
-            stop_at_fitness: spec.stop_at_fitness,
-            toml: exp.toml,
-            runs,
-        })
+        Ok(ExperimentData::new(
+            id, exp.name, exp.seed, exp.toml, &spec, runs,
+        ))
     }
 
     /// Loads an experiment from a serving master through its Control API
@@ -217,15 +231,9 @@ impl ExperimentData {
             });
         }
         runs.sort_by_key(|r| r.id);
-        Ok(ExperimentData {
-            id,
-            name: exp.name,
-            seed: exp.seed,
-            profile: spec.profile,
-            stop_at_fitness: spec.stop_at_fitness,
-            toml: exp.toml,
-            runs,
-        })
+        Ok(ExperimentData::new(
+            id, exp.name, exp.seed, exp.toml, &spec, runs,
+        ))
     }
 
     /// The domains present, in the order of [`Domain::ALL`].
