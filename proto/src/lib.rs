@@ -10,6 +10,7 @@
 //! signals, one-line argument errors, stdout), written once.
 
 pub mod convert;
+#[cfg(feature = "process")]
 pub mod process;
 pub mod transport;
 
