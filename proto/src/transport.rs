@@ -34,14 +34,14 @@ pub enum TransportError {
         reason: String,
     },
     /// A file (token, CA certificate) could not be read.
-    #[error("cannot read {what} {}: {source}", path.display())]
+    #[error("cannot read {what} {}: {cause}", path.display())]
     Read {
         /// What the file is for.
         what: &'static str,
         /// Its path.
         path: PathBuf,
-        /// The I/O error.
-        source: std::io::Error,
+        /// The I/O error (in the message, so not also a `source`).
+        cause: std::io::Error,
     },
     /// A token file that holds no usable token.
     #[error("token file {}: {problem}", path.display())]
@@ -71,10 +71,10 @@ pub enum TransportError {
 /// refused when empty or holding spaces or control characters (a token
 /// travels in an HTTP header).
 pub fn read_token(path: &Path) -> Result<String, TransportError> {
-    let text = std::fs::read_to_string(path).map_err(|source| TransportError::Read {
+    let text = std::fs::read_to_string(path).map_err(|cause| TransportError::Read {
         what: "token file",
         path: path.to_path_buf(),
-        source,
+        cause,
     })?;
     let token = text.trim();
     let bad = |problem| TransportError::BadToken {
@@ -133,6 +133,14 @@ impl Target {
         tls_ca: Option<&Path>,
         token: Option<&str>,
     ) -> Result<Target, TransportError> {
+        if !(url.starts_with("http://") || url.starts_with("https://")) {
+            return Err(TransportError::BadUrl {
+                url: url.to_string(),
+                reason:
+                    "it must start with http:// or https:// (for example http://127.0.0.1:50051)"
+                        .into(),
+            });
+        }
         let mut endpoint =
             Endpoint::from_shared(url.to_string()).map_err(|e| TransportError::BadUrl {
                 url: url.to_string(),
@@ -145,10 +153,10 @@ impl Target {
             .keep_alive_timeout(KEEPALIVE_TIMEOUT)
             .keep_alive_while_idle(true);
         if let Some(ca) = tls_ca {
-            let pem = std::fs::read(ca).map_err(|source| TransportError::Read {
+            let pem = std::fs::read(ca).map_err(|cause| TransportError::Read {
                 what: "--tls-ca",
                 path: ca.to_path_buf(),
-                source,
+                cause,
             })?;
             endpoint = endpoint
                 .tls_config(ClientTlsConfig::new().ca_certificate(Certificate::from_pem(pem)))
@@ -183,5 +191,62 @@ impl Target {
                     None => e.to_string(),
                 },
             })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn temp_file(name: &str, content: &str) -> PathBuf {
+        let path =
+            std::env::temp_dir().join(format!("mbh-transport-{}-{name}", std::process::id()));
+        std::fs::write(&path, content).expect("write a temp file");
+        path
+    }
+
+    #[test]
+    fn a_token_file_holds_one_visible_token() {
+        let good = temp_file("good", "  s3cr3t-token\n");
+        assert_eq!(read_token(&good).unwrap(), "s3cr3t-token");
+        for (name, content, problem) in [
+            ("empty", " \n", "empty"),
+            ("space", "two words", "spaces"),
+            ("control", "tab\there", "control"),
+        ] {
+            let path = temp_file(name, content);
+            let e = read_token(&path).unwrap_err().to_string();
+            assert!(e.contains(problem) && e.contains(name), "{e}");
+            let _ = std::fs::remove_file(path);
+        }
+        let _ = std::fs::remove_file(good);
+        let missing = read_token(Path::new("/nonexistent/mbh-token")).unwrap_err();
+        assert!(
+            missing
+                .to_string()
+                .starts_with("cannot read token file /nonexistent/mbh-token: ")
+        );
+        // The I/O error is in the message once, not again as a source.
+        assert!(std::error::Error::source(&missing).is_none());
+    }
+
+    #[test]
+    fn an_address_without_a_scheme_is_refused_at_once() {
+        for url in ["127.0.0.1:50051", "nope", ""] {
+            let e = Target::new(url, None, None).unwrap_err().to_string();
+            assert!(e.contains("http://"), "{e}");
+        }
+        assert!(Target::new("http://127.0.0.1:50051", None, Some("t")).is_ok());
+        let e = Target::new("http://h:1", Some(Path::new("/nonexistent/ca.pem")), None)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("cannot read --tls-ca /nonexistent/ca.pem: "),
+            "{e}"
+        );
+        assert!(matches!(
+            Target::new("http://h:1", None, Some("bad\u{e9}")),
+            Err(TransportError::TokenNotHeader)
+        ));
     }
 }
