@@ -11,6 +11,7 @@ use master::experiment::ExperimentSpec;
 use master::report::data::ExperimentData;
 use master::standalone::{Standalone, StandaloneOptions};
 use master::store::Store;
+use master::wire::stats_from_wire;
 use proto::outln;
 use proto::process::{LogFormat, init_logging};
 use proto::v1;
@@ -18,7 +19,9 @@ use proto::v1;
 use super::args::RunArgs;
 use super::client::names;
 
-/// One run's result in the standalone summary.
+/// One run's outcome in the standalone summary (`summary.json`): its last
+/// generation's statistics, when it first reached the stop fitness, and
+/// the run's total evaluations.
 #[derive(Debug, Clone, serde::Serialize)]
 struct RunSummary {
     /// Run id.
@@ -179,7 +182,8 @@ async fn watch_one(
         last = Some(g);
     }
     bar.finish();
-    let last = last.with_context(|| format!("run {id} ended without a generation"))?;
+    let last =
+        stats_from_wire(&last.with_context(|| format!("run {id} ended without a generation"))?);
     // The run's own count: every evaluation, generation 0's included.
     let evaluations = client::run_status(c, id).await?.evaluations;
     Ok(RunSummary {
