@@ -1,4 +1,4 @@
-//! The master's own types on the wire: run states, generation statistics, run plans and experiment rows.
+//! The master's own types on the wire: run states, generation statistics, run plans, run statuses, experiment rows and workers.
 //!
 //! The `proto` crate converts the evaluation core's types; this module
 //! converts the master's. No other module of the master builds or reads
@@ -9,6 +9,8 @@ use proto::{BadEnum, v1};
 
 use crate::experiment::RunPlan;
 use crate::run::{GenerationStats, RunState};
+use crate::scheduler::WorkerEntry;
+use crate::store::RunRow;
 
 impl From<RunState> for v1::RunState {
     fn from(s: RunState) -> v1::RunState {
@@ -93,6 +95,54 @@ pub fn experiment_to_wire(e: crate::store::ExperimentRow) -> v1::Experiment {
         created_unix_ms: e.created_ms,
         cancelled: e.cancelled,
         toml: e.toml,
+    }
+}
+
+/// What GetRun reports of a run beyond its stored row: the scheduler's live view.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunLive {
+    /// Workers holding leases of the run.
+    pub workers_busy: u32,
+    /// Estimated seconds to completion; negative when unknown.
+    pub eta_seconds: f64,
+    /// Why the run is paused (empty when it is not).
+    pub pause_reason: String,
+}
+
+/// A run's status: its stored row (with its latest generation's
+/// statistics) and its live view.
+pub fn run_status_to_wire(row: &RunRow, live: RunLive) -> v1::RunStatus {
+    let last = row.last.as_ref();
+    v1::RunStatus {
+        spec: Some(run_spec_to_wire(row.id, &row.plan)),
+        experiment_id: row.experiment_id,
+        state: v1::RunState::from(row.state) as i32,
+        generation: row.generation,
+        best_fitness: row.best_fitness,
+        mean_fitness: last.map_or(0.0, |g| g.mean_fitness),
+        species: last.map_or(0, |g| g.species),
+        champion_modules: last.map_or(0, |g| g.champion_modules),
+        champion_brains_used: last.map_or(0, |g| g.champion_brains_used),
+        evaluations: row.evaluations,
+        workers_busy: live.workers_busy,
+        eta_seconds: live.eta_seconds,
+        pause_reason: live.pause_reason,
+        code_version: row.code_version.clone(),
+        fingerprint: row.fingerprint.clone(),
+    }
+}
+
+/// A connected worker as ListWorkers shows it.
+pub fn worker_to_wire(w: &WorkerEntry, live_leases: usize) -> v1::WorkerInfo {
+    v1::WorkerInfo {
+        worker_id: w.id.to_string(),
+        name: w.name.clone(),
+        slots: w.slots as u32,
+        live_leases: live_leases as u32,
+        evaluations: w.evaluations,
+        connected_unix_ms: w.connected_ms,
+        code_version: w.code_version.clone(),
+        evaluations_per_second: w.rate.map_or(0.0, |r| r * w.slots as f64),
     }
 }
 

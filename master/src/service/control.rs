@@ -17,7 +17,10 @@ use super::Master;
 use crate::experiment::ExperimentSpec;
 use crate::run::RunState;
 use crate::store::{RunRow, StoreError};
-use crate::wire::{experiment_to_wire, run_spec_to_wire, run_state_from_wire, summary_to_wire};
+use crate::wire::{
+    RunLive, experiment_to_wire, run_spec_to_wire, run_state_from_wire, run_status_to_wire,
+    summary_to_wire, worker_to_wire,
+};
 
 /// Largest experiment TOML accepted.
 pub const MAX_TOML_BYTES: usize = 1 << 20;
@@ -79,24 +82,12 @@ impl ControlService {
                         * (m.plan.generations - row.generation.min(m.plan.generations)) as f64
                 }
             });
-        let last = row.last.as_ref();
-        v1::RunStatus {
-            spec: Some(run_spec_to_wire(row.id, &row.plan)),
-            experiment_id: row.experiment_id,
-            state: v1::RunState::from(row.state) as i32,
-            generation: row.generation,
-            best_fitness: row.best_fitness,
-            mean_fitness: last.map_or(0.0, |g| g.mean_fitness),
-            species: last.map_or(0, |g| g.species),
-            champion_modules: last.map_or(0, |g| g.champion_modules),
-            champion_brains_used: last.map_or(0, |g| g.champion_brains_used),
-            evaluations: row.evaluations,
+        let live = RunLive {
             workers_busy: workers_busy as u32,
             eta_seconds: eta,
             pause_reason: paused.unwrap_or_else(|| row.pause_reason.clone()),
-            code_version: row.code_version.clone(),
-            fingerprint: row.fingerprint.clone(),
-        }
+        };
+        run_status_to_wire(row, live)
     }
 
     fn run_row(&self, id: u64) -> Result<RunRow, Status> {
@@ -405,16 +396,7 @@ impl v1::control_server::Control for ControlService {
         let s = self.master.sched.lock().expect("scheduler lock");
         let workers = s
             .workers()
-            .map(|w| v1::WorkerInfo {
-                worker_id: w.id.to_string(),
-                name: w.name.clone(),
-                slots: w.slots as u32,
-                live_leases: s.worker_leases(w.id) as u32,
-                evaluations: w.evaluations,
-                connected_unix_ms: w.connected_ms,
-                code_version: w.code_version.clone(),
-                evaluations_per_second: w.rate.map_or(0.0, |r| r * w.slots as f64),
-            })
+            .map(|w| worker_to_wire(w, s.worker_leases(w.id)))
             .collect();
         Ok(Response::new(v1::ListWorkersResponse { workers }))
     }
