@@ -6,6 +6,7 @@ use common::{Domain, Method, ProfileKind};
 use proto::v1;
 use serde::Serialize;
 
+use crate::client::{self, ClientError};
 use crate::experiment::ExperimentSpec;
 use crate::run::{GenerationStats, RunState};
 use crate::store::{Store, StoreError};
@@ -28,9 +29,9 @@ pub enum LoadError {
         /// What is wrong.
         detail: String,
     },
-    /// A master call failed.
+    /// A master call failed (in the message, so not also a `source`).
     #[error("master: {0}")]
-    Rpc(String),
+    Rpc(ClientError),
     /// A master answer did not make sense.
     #[error("master sent {0}")]
     Wire(String),
@@ -147,10 +148,10 @@ impl ExperimentData {
     /// (ListExperiments, ListRuns, WatchRun of the stored generations,
     /// GetChampion). Runs still going are read up to their latest generation.
     pub async fn from_master(
-        client: &mut crate::client::ControlClient,
+        client: &mut client::ControlClient,
         id: u64,
     ) -> Result<ExperimentData, LoadError> {
-        let rpc = |s: tonic::Status| LoadError::Rpc(format!("{:?}: {}", s.code(), s.message()));
+        let rpc = |s: tonic::Status| LoadError::Rpc(ClientError::from(s));
         let exp = client
             .list_experiments(v1::ListExperimentsRequest {})
             .await
@@ -181,14 +182,9 @@ impl ExperimentData {
                 .map_err(|e| LoadError::Wire(e.to_string()))?;
             let mut history = Vec::new();
             if st.generation > 0 {
-                let mut stream = client
-                    .watch_run(v1::WatchRunRequest {
-                        run_id: rs.run_id,
-                        from_generation: 1,
-                    })
+                let mut stream = client::watch_run(client, rs.run_id, 1)
                     .await
-                    .map_err(rpc)?
-                    .into_inner();
+                    .map_err(LoadError::Rpc)?;
                 while let Some(g) = stream.message().await.map_err(rpc)? {
                     history.push(stats_from_wire(&g));
                     if g.generation >= st.generation {
