@@ -175,6 +175,11 @@ fn golden_copy_matches_shared() {
     for entry in entries {
         let p = entry.unwrap().path();
         let name = p.file_name().unwrap();
+        // The data must not drift; the README is this project's own prose
+        // (it cites the repository's docs, not shared/), so it is not compared.
+        if !matches!(p.extension().and_then(|e| e.to_str()), Some("json" | "tsv")) {
+            continue;
+        }
         let ours = std::fs::read(golden_dir().join(name)).unwrap_or_default();
         assert_eq!(
             ours,
