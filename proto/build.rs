@@ -21,5 +21,29 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .build_server(true)
         .build_client(true)
         .compile_fds(fds)?;
+    // The master's side of Work, generated again over proto::encoded's
+    // messages: the same service, route and bytes on the wire, but Assign
+    // carries genomes the master encoded once (see src/encoded.rs).
+    let encoded = out.join("encoded");
+    std::fs::create_dir_all(&encoded)?;
+    let session = tonic_build::manual::Method::builder()
+        .name("session")
+        .route_name("Session")
+        .input_type("crate::v1::WorkerMessage")
+        .output_type("crate::encoded::MasterMessage")
+        .codec_path("tonic_prost::ProstCodec")
+        .client_streaming()
+        .server_streaming()
+        .build();
+    let work = tonic_build::manual::Service::builder()
+        .name("Work")
+        .package("mbhyperneat.v1")
+        .method(session)
+        .build();
+    tonic_build::manual::Builder::new()
+        .build_client(false)
+        .build_server(true)
+        .out_dir(&encoded)
+        .compile(&[work]);
     Ok(())
 }

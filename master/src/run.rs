@@ -7,6 +7,11 @@
 //! one. Elites keep their cached evaluation (same genome, same bits), so
 //! only offspring are pending. [`Run::checkpoint`] is the complete state
 //! between generations; [`Run::restore`] continues it identically.
+//!
+//! Evolution is a pure function of the seed and the results, so a run is
+//! also recovered from an older checkpoint (a *snapshot*) plus the results
+//! of every step since ([`encode_results`], [`Run::replay`]): the master
+//! stores the small results per generation and the large snapshot rarely.
 
 use common::evaluate::MIN_FITNESS;
 use common::genome::Genome;
@@ -58,6 +63,32 @@ pub enum RunError {
     /// The checkpoint does not parse.
     #[error("checkpoint: {0}")]
     CheckpointData(String),
+    /// A logged result set that does not parse.
+    #[error("stored results of step {step}: {detail}")]
+    ResultsData { step: u32, detail: String },
+    /// The results log does not continue the snapshot.
+    #[error("the results log jumps from step {expected} to step {found}: a step is missing")]
+    ResultsGap { expected: u32, found: u32 },
+}
+
+/// The first bytes of a logged result set (see [`encode_results`]).
+pub const RESULTS_MAGIC: &[u8; 6] = b"MBHRS\x01";
+
+/// One step's results as stored in the master's log: [`RESULTS_MAGIC`],
+/// then the results in pending order in postcard's compact form (each
+/// fitness as its 8 IEEE bytes, so every bit survives).
+pub fn encode_results(results: &[EvalResult]) -> Vec<u8> {
+    let out = RESULTS_MAGIC.to_vec();
+    postcard::to_extend(results, out).expect("a Vec grows as needed")
+}
+
+/// Reads a result set written by [`encode_results`] for step `step`.
+pub fn decode_results(step: u32, bytes: &[u8]) -> Result<Vec<EvalResult>, RunError> {
+    let data = |detail: String| RunError::ResultsData { step, detail };
+    let body = bytes
+        .strip_prefix(RESULTS_MAGIC)
+        .ok_or_else(|| data("not a result set (wrong magic bytes)".into()))?;
+    postcard::from_bytes(body).map_err(|e| data(e.to_string()))
 }
 
 /// A run's life-cycle state: stored, sent on the wire and shown in reports
@@ -299,6 +330,35 @@ impl Run {
     /// Generations completed.
     pub fn generation(&self) -> u32 {
         self.generation
+    }
+
+    /// Result sets applied so far: generation 0 (the initial population) is
+    /// step 0, so this is one more than [`Run::generation`] once initialised.
+    pub fn step(&self) -> u32 {
+        self.generation + u32::from(self.initialised)
+    }
+
+    /// Applies logged result sets `(step, bytes)` in order, as
+    /// [`Run::next_generation`] applied them when they arrived: the run ends
+    /// in the same state, bit for bit. Sets of steps already applied are
+    /// skipped; a missing step is an error.
+    pub fn replay<'a>(
+        &mut self,
+        log: impl IntoIterator<Item = (u32, &'a [u8])>,
+    ) -> Result<(), RunError> {
+        for (step, bytes) in log {
+            if step < self.step() {
+                continue;
+            }
+            if step > self.step() {
+                return Err(RunError::ResultsGap {
+                    expected: self.step(),
+                    found: step,
+                });
+            }
+            self.next_generation(decode_results(step, bytes)?)?;
+        }
+        Ok(())
     }
 
     /// The domain.

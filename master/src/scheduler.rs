@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 
 use common::evaluate::MIN_FITNESS;
 use common::{Domain, Method, ProfileKind};
-use proto::v1;
+use proto::{encoded, v1};
 use tokio::sync::mpsc;
 
 use crate::neat::population::EvalResult;
@@ -57,7 +57,7 @@ impl Default for SchedulerConfig {
 }
 
 /// What the scheduler sends a worker.
-pub type Outbox = mpsc::Sender<Result<v1::MasterMessage, tonic::Status>>;
+pub type Outbox = mpsc::Sender<Result<encoded::MasterMessage, tonic::Status>>;
 
 #[derive(Debug, Clone)]
 struct Batch {
@@ -116,7 +116,7 @@ pub struct RunSlot {
     /// Paused with this reason.
     pub paused: Option<String>,
     generation: u32,
-    genomes: Vec<v1::Genome>,
+    genomes: Vec<prost::bytes::Bytes>,
     results: Vec<Option<EvalResult>>,
     received: usize,
     queue: VecDeque<Batch>,
@@ -203,16 +203,23 @@ impl Scheduler {
             received: 0,
             queue: VecDeque::new(),
         };
-        Self::prepare(&mut slot, run);
+        let genomes = Self::wire_pending(&run);
+        Self::prepare(&mut slot, run, genomes);
         self.runs.insert(id, slot);
     }
 
-    fn prepare(slot: &mut RunSlot, run: Run) {
-        slot.genomes = run
-            .pending()
+    /// A run's pending genomes encoded for the wire, once, in pending order
+    /// (what [`Scheduler::install`] takes; the caller encodes them off the
+    /// lock, and every lease of them shares the bytes).
+    pub fn wire_pending(run: &Run) -> Vec<prost::bytes::Bytes> {
+        run.pending()
             .into_iter()
-            .map(|(_, g)| proto::genome_to_wire(g))
-            .collect();
+            .map(|(_, g)| encoded::encode_genome(&proto::genome_to_wire(g)))
+            .collect()
+    }
+
+    fn prepare(slot: &mut RunSlot, run: Run, genomes: Vec<prost::bytes::Bytes>) {
+        slot.genomes = genomes;
         let n = slot.genomes.len();
         slot.generation = run.generation() + 1;
         slot.results = vec![None; n];
@@ -252,9 +259,9 @@ impl Scheduler {
                 w.leases.remove(&lease_id);
                 let _ = w
                     .outbox
-                    .try_send(Ok(master_message(v1::master_message::Body::Revoke(
-                        v1::Revoke { lease_id },
-                    ))));
+                    .try_send(Ok(master_message(encoded::Body::Revoke(v1::Revoke {
+                        lease_id,
+                    }))));
             }
         }
         self.runs.remove(&id)
@@ -456,7 +463,7 @@ impl Scheduler {
                     + self.config.min_deadline.max(Duration::from_secs_f64(
                         expected * self.config.deadline_factor,
                     ));
-                let assign = v1::Assign {
+                let assign = encoded::Assign {
                     lease_id,
                     attempt: batch.attempt,
                     deadline_unix_ms: unix_ms_in(deadline.saturating_duration_since(now)),
@@ -470,7 +477,7 @@ impl Scheduler {
                 let generation = slot.generation;
                 let w = self.workers.get_mut(&wid).expect("worker");
                 if w.outbox
-                    .try_send(Ok(master_message(v1::master_message::Body::Assign(assign))))
+                    .try_send(Ok(master_message(encoded::Body::Assign(assign))))
                     .is_err()
                 {
                     // The worker's stream is gone or stuck: give the batch back and drop it.
@@ -638,10 +645,11 @@ impl Scheduler {
         Some((run, results))
     }
 
-    /// Puts a run back with its next generation pending.
-    pub fn install(&mut self, id: u64, run: Run) {
+    /// Puts a run back with its next generation pending; `genomes` is
+    /// [`Scheduler::wire_pending`] of it.
+    pub fn install(&mut self, id: u64, run: Run, genomes: Vec<prost::bytes::Bytes>) {
         if let Some(slot) = self.runs.get_mut(&id) {
-            Self::prepare(slot, run);
+            Self::prepare(slot, run, genomes);
         }
     }
 
@@ -661,17 +669,15 @@ impl Scheduler {
         for w in self.workers.values() {
             let _ = w
                 .outbox
-                .try_send(Ok(master_message(v1::master_message::Body::Drain(
-                    v1::Drain {
-                        reason: reason.into(),
-                    },
-                ))));
+                .try_send(Ok(master_message(encoded::Body::Drain(v1::Drain {
+                    reason: reason.into(),
+                }))));
         }
     }
 }
 
-fn master_message(body: v1::master_message::Body) -> v1::MasterMessage {
-    v1::MasterMessage { body: Some(body) }
+fn master_message(body: encoded::Body) -> encoded::MasterMessage {
+    encoded::MasterMessage { body: Some(body) }
 }
 
 fn unix_ms_in(d: Duration) -> i64 {
@@ -714,7 +720,7 @@ mod tests {
         s
     }
 
-    type Inbox = mpsc::Receiver<Result<v1::MasterMessage, tonic::Status>>;
+    type Inbox = mpsc::Receiver<Result<encoded::MasterMessage, tonic::Status>>;
 
     fn worker(s: &mut Scheduler, slots: usize, now: Instant) -> (u64, Inbox) {
         let (tx, rx) = mpsc::channel(1024);
@@ -723,11 +729,11 @@ mod tests {
     }
 
     /// Every Assign waiting in a worker's inbox.
-    fn assigns(rx: &mut Inbox) -> Vec<v1::Assign> {
+    fn assigns(rx: &mut Inbox) -> Vec<encoded::Assign> {
         let mut out = Vec::new();
         while let Ok(m) = rx.try_recv() {
-            if let Ok(v1::MasterMessage {
-                body: Some(v1::master_message::Body::Assign(a)),
+            if let Ok(encoded::MasterMessage {
+                body: Some(encoded::Body::Assign(a)),
             }) = m
             {
                 out.push(a);
@@ -737,7 +743,7 @@ mod tests {
     }
 
     /// A well-formed answer to an Assign; genome k gets fitness `base + k`.
-    fn answer(a: &v1::Assign, base: f64) -> v1::Result {
+    fn answer(a: &encoded::Assign, base: f64) -> v1::Result {
         v1::Result {
             lease_id: a.lease_id,
             attempt: a.attempt,
@@ -758,7 +764,7 @@ mod tests {
 
     /// Where an Assign's genomes start in the generation (its first
     /// genome's position among the slot's genomes).
-    fn start_of(s: &Scheduler, a: &v1::Assign) -> usize {
+    fn start_of(s: &Scheduler, a: &encoded::Assign) -> usize {
         let slot = s.run(a.run_id).expect("run");
         slot.genomes
             .iter()

@@ -79,6 +79,7 @@ impl Standalone {
             tls: None,
             metrics: None,
             scheduler: SchedulerConfig::default(),
+            snapshots: Default::default(),
         };
         let master = tokio::task::spawn_blocking(move || Master::open(&serve_opts))
             .await

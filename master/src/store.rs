@@ -1,10 +1,16 @@
 //! SQLite persistence (the embedded default): experiments, runs, per-generation
-//! summaries with their champions, and each run's latest checkpoint.
+//! summaries with their champions, each run's results log and its latest
+//! snapshot.
 //!
-//! One file, WAL mode. A generation's summary and the run's checkpoint are
-//! written in one transaction, so after any crash the file holds either
-//! both or neither. The schema carries a version and migrates forward;
-//! a corrupt or foreign file is refused with a clear error at open.
+//! One file, WAL mode. A run's durable state is its latest snapshot (a full
+//! checkpoint, written every few generations) plus the results of every
+//! step since; evolution is deterministic given the results, so replaying
+//! them rebuilds the run bit for bit. A step's results, its generation
+//! summary and the run row are written in one transaction, and the steps of
+//! several runs share one ([`Store::write_steps`], the group commit), so
+//! after any crash the file holds each step whole or not at all. The schema
+//! carries a version and migrates forward; a corrupt or foreign file is
+//! refused with a clear error at open.
 
 use std::path::Path;
 use std::sync::Mutex;
@@ -14,8 +20,8 @@ use rusqlite::{Connection, OptionalExtension, params};
 use crate::experiment::RunPlan;
 use crate::run::{GenerationRecord, GenerationStats, RunState};
 
-/// The schema version this build writes.
-pub const SCHEMA_VERSION: i64 = 1;
+/// The schema version this build writes: 2 added the results log.
+pub const SCHEMA_VERSION: i64 = 2;
 
 /// What went wrong with the database.
 #[derive(Debug, thiserror::Error)]
@@ -109,14 +115,76 @@ pub struct Store {
     conn: Mutex<Connection>,
     path: String,
     /// Fault injection for the crash tests (`MBH_FAULT_CHECKPOINT_DELAY_MS`):
-    /// how long each generation's transaction stays open before its commit,
-    /// so that a test can SIGKILL the master in the middle of a checkpoint
-    /// write. Unset in normal use.
+    /// how long each step's transaction stays open before its commit, so
+    /// that a test can SIGKILL the master in the middle of a write. Unset in
+    /// normal use.
     fault_checkpoint_delay: Option<std::time::Duration>,
+    /// The same, only for transactions that hold a snapshot
+    /// (`MBH_FAULT_SNAPSHOT_DELAY_MS`).
+    fault_snapshot_delay: Option<std::time::Duration>,
 }
 
-/// The environment variable of the checkpoint-write fault hook (tests only).
+/// The environment variable of the step-write fault hook (tests only).
 pub const FAULT_CHECKPOINT_DELAY_ENV: &str = "MBH_FAULT_CHECKPOINT_DELAY_MS";
+/// The environment variable of the snapshot-write fault hook (tests only).
+pub const FAULT_SNAPSHOT_DELAY_ENV: &str = "MBH_FAULT_SNAPSHOT_DELAY_MS";
+
+/// One applied step of one run, ready to store: everything is already
+/// serialised, so the single writer only runs SQL.
+#[derive(Debug, Clone)]
+pub struct StepWrite {
+    /// The run.
+    pub run_id: u64,
+    /// The step whose results these are (0: the initial population).
+    pub step: u32,
+    /// The step's results ([`crate::run::encode_results`]).
+    pub results: Vec<u8>,
+    /// The generation this step completed (None for step 0).
+    pub generation: Option<GenerationWrite>,
+    /// A snapshot of the run after this step, when one is due.
+    pub snapshot: Option<SnapshotWrite>,
+    /// The run's state after the step.
+    pub state: RunState,
+    /// The run's evaluations, all steps.
+    pub evaluations_total: u64,
+}
+
+/// A completed generation's row.
+#[derive(Debug, Clone)]
+pub struct GenerationWrite {
+    /// Its statistics.
+    pub stats: GenerationStats,
+    /// The champion's genome id.
+    pub champion_id: u64,
+    /// The champion's genome JSON.
+    pub champion_json: String,
+    /// The champion's brain steps per robot, JSON.
+    pub brain_steps_json: String,
+}
+
+impl GenerationWrite {
+    /// Serialises a generation record.
+    pub fn of(record: &GenerationRecord) -> GenerationWrite {
+        GenerationWrite {
+            stats: record.stats,
+            champion_id: record.champion_id,
+            champion_json: record.champion.to_json(),
+            brain_steps_json: serde_json::to_string(&record.champion_result.brain_steps)
+                .expect("brain steps serialise"),
+        }
+    }
+}
+
+/// A run's full state after a step ([`crate::run::Run::checkpoint_bytes`]).
+#[derive(Debug, Clone)]
+pub struct SnapshotWrite {
+    /// Generations completed.
+    pub generation: u32,
+    /// Steps applied ([`crate::run::Run::step`]): the log resumes here.
+    pub step: u32,
+    /// The checkpoint bytes.
+    pub data: Vec<u8>,
+}
 
 const SCHEMA: &str = "
 CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -137,6 +205,13 @@ CREATE TABLE generations (
     evaluations INTEGER NOT NULL, champion_id INTEGER NOT NULL, champion_genome TEXT NOT NULL,
     champion_brain_steps TEXT NOT NULL, PRIMARY KEY (run_id, generation));
 CREATE TABLE checkpoints (run_id INTEGER PRIMARY KEY REFERENCES runs(id), generation INTEGER NOT NULL, data BLOB NOT NULL);
+";
+
+/// Schema version 2: each run's results since its snapshot.
+const RESULTS_TABLE: &str = "
+CREATE TABLE results (
+    run_id INTEGER NOT NULL REFERENCES runs(id), step INTEGER NOT NULL, data BLOB NOT NULL,
+    PRIMARY KEY (run_id, step)) WITHOUT ROWID;
 ";
 
 fn now_ms() -> i64 {
@@ -186,14 +261,17 @@ impl Store {
         }
         conn.execute_batch("PRAGMA foreign_keys=ON; PRAGMA synchronous=NORMAL;")
             .map_err(err)?;
-        let fault_checkpoint_delay = std::env::var(FAULT_CHECKPOINT_DELAY_ENV)
-            .ok()
-            .and_then(|v| v.parse().ok())
-            .map(std::time::Duration::from_millis);
+        let delay = |var| {
+            std::env::var(var)
+                .ok()
+                .and_then(|v| v.parse().ok())
+                .map(std::time::Duration::from_millis)
+        };
         let store = Store {
             conn: Mutex::new(conn),
             path: shown,
-            fault_checkpoint_delay,
+            fault_checkpoint_delay: delay(FAULT_CHECKPOINT_DELAY_ENV),
+            fault_snapshot_delay: delay(FAULT_SNAPSHOT_DELAY_ENV),
         };
         store.migrate()?;
         Ok(store)
@@ -207,7 +285,7 @@ impl Store {
     }
 
     fn migrate(&self) -> Result<(), StoreError> {
-        let conn = self.conn.lock().expect("store lock");
+        let mut conn = self.conn.lock().expect("store lock");
         let tables: i64 = conn
             .query_row(
                 "SELECT count(*) FROM sqlite_master WHERE type='table'",
@@ -217,6 +295,7 @@ impl Store {
             .map_err(self.err())?;
         if tables == 0 {
             conn.execute_batch(SCHEMA).map_err(self.err())?;
+            conn.execute_batch(RESULTS_TABLE).map_err(self.err())?;
             conn.execute(
                 "INSERT INTO meta (key, value) VALUES ('schema_version', ?1)",
                 [SCHEMA_VERSION.to_string()],
@@ -249,7 +328,19 @@ impl Store {
                 expected: SCHEMA_VERSION,
             });
         }
-        // Future migrations from `found` up to SCHEMA_VERSION go here, one transaction each.
+        // Migrations from `found` up to SCHEMA_VERSION, one transaction each.
+        if found < 2 {
+            // A version-1 checkpoint is the full state at its generation, so
+            // an empty log continues it.
+            let tx = conn.transaction().map_err(self.err())?;
+            tx.execute_batch(RESULTS_TABLE).map_err(self.err())?;
+            tx.execute(
+                "UPDATE meta SET value = '2' WHERE key = 'schema_version'",
+                [],
+            )
+            .map_err(self.err())?;
+            tx.commit().map_err(self.err())?;
+        }
         Ok(())
     }
 
@@ -300,58 +391,125 @@ impl Store {
         Ok((exp, ids))
     }
 
-    /// Records a completed generation, the run's new checkpoint and its state, atomically.
-    pub fn record_generation(
-        &self,
-        run_id: u64,
-        record: &GenerationRecord,
-        checkpoint: &[u8],
-        state: RunState,
-        evaluations_total: u64,
-    ) -> Result<(), StoreError> {
-        let r = &record.stats;
+    /// Stores applied steps of one or more runs in one transaction (the
+    /// group commit): for each, its results (or, when a snapshot is due,
+    /// the snapshot, which makes the run's older results unnecessary), its
+    /// generation row and the run row. All or nothing.
+    pub fn write_steps(&self, steps: &[&StepWrite]) -> Result<(), StoreError> {
         let mut conn = self.conn.lock().expect("store lock");
         let tx = conn.transaction().map_err(self.err())?;
-        tx.execute(
-            "INSERT OR REPLACE INTO generations (run_id, generation, champion_fitness, best_fitness, mean_fitness,
-                species, champion_modules, champion_brains_used, evaluations, champion_id, champion_genome, champion_brain_steps)
-             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12)",
-            params![
-                run_id as i64,
-                r.generation,
-                r.champion_fitness,
-                r.best_fitness,
-                r.mean_fitness,
-                r.species,
-                r.champion_modules,
-                r.champion_brains_used,
-                r.evaluations as i64,
-                record.champion_id as i64,
-                record.champion.to_json(),
-                serde_json::to_string(&record.champion_result.brain_steps).expect("brain steps serialise"),
-            ],
-        )
-        .map_err(self.err())?;
-        tx.execute(
-            "INSERT OR REPLACE INTO checkpoints (run_id, generation, data) VALUES (?1, ?2, ?3)",
-            params![run_id as i64, r.generation, checkpoint],
-        )
-        .map_err(self.err())?;
-        if let Some(d) = self.fault_checkpoint_delay {
+        let mut snapshots = false;
+        for w in steps {
+            let run = w.run_id as i64;
+            if let Some(g) = &w.generation {
+                let r = &g.stats;
+                tx.prepare_cached(
+                    "INSERT OR REPLACE INTO generations (run_id, generation, champion_fitness, best_fitness, mean_fitness,
+                        species, champion_modules, champion_brains_used, evaluations, champion_id, champion_genome, champion_brain_steps)
+                     VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12)",
+                )
+                .and_then(|mut st| {
+                    st.execute(params![
+                        run,
+                        r.generation,
+                        r.champion_fitness,
+                        r.best_fitness,
+                        r.mean_fitness,
+                        r.species,
+                        r.champion_modules,
+                        r.champion_brains_used,
+                        r.evaluations as i64,
+                        g.champion_id as i64,
+                        g.champion_json,
+                        g.brain_steps_json,
+                    ])
+                })
+                .map_err(self.err())?;
+            }
+            match &w.snapshot {
+                Some(snap) => {
+                    snapshots = true;
+                    tx.prepare_cached(
+                        "INSERT OR REPLACE INTO checkpoints (run_id, generation, data) VALUES (?1, ?2, ?3)",
+                    )
+                    .and_then(|mut st| st.execute(params![run, snap.generation, snap.data]))
+                    .map_err(self.err())?;
+                    tx.prepare_cached("DELETE FROM results WHERE run_id = ?1 AND step < ?2")
+                        .and_then(|mut st| st.execute(params![run, snap.step]))
+                        .map_err(self.err())?;
+                }
+                None => {
+                    tx.prepare_cached(
+                        "INSERT OR REPLACE INTO results (run_id, step, data) VALUES (?1, ?2, ?3)",
+                    )
+                    .and_then(|mut st| st.execute(params![run, w.step, w.results]))
+                    .map_err(self.err())?;
+                }
+            }
+            let generation = w.generation.as_ref().map(|g| g.stats);
+            tx.prepare_cached(
+                "UPDATE runs SET generation = coalesce(?2, generation), best_fitness = coalesce(?3, best_fitness),
+                    evaluations = ?4, state = ?5 WHERE id = ?1",
+            )
+            .and_then(|mut st| {
+                st.execute(params![
+                    run,
+                    generation.map(|g| g.generation),
+                    generation.map(|g| g.best_fitness),
+                    w.evaluations_total as i64,
+                    w.state.as_str()
+                ])
+            })
+            .map_err(self.err())?;
+        }
+        let delay = if snapshots {
+            self.fault_snapshot_delay.or(self.fault_checkpoint_delay)
+        } else {
+            self.fault_checkpoint_delay
+        };
+        if let Some(d) = delay {
             tracing::warn!(
-                run = run_id,
-                generation = r.generation,
-                "fault injection: checkpoint transaction open for {} ms",
+                steps = steps.len(),
+                snapshot = snapshots,
+                "fault injection: {} transaction open for {} ms",
+                if snapshots { "snapshot" } else { "checkpoint" },
                 d.as_millis()
             );
             std::thread::sleep(d);
         }
-        tx.execute(
-            "UPDATE runs SET generation = ?2, best_fitness = ?3, evaluations = ?4, state = ?5 WHERE id = ?1",
-            params![run_id as i64, r.generation, r.best_fitness, evaluations_total as i64, state.as_str()],
-        )
-        .map_err(self.err())?;
         tx.commit().map_err(self.err())
+    }
+
+    /// Stores runs' snapshots (each deletes its run's older results) in one
+    /// transaction.
+    pub fn write_snapshots(&self, snapshots: &[(u64, SnapshotWrite)]) -> Result<(), StoreError> {
+        let mut conn = self.conn.lock().expect("store lock");
+        let tx = conn.transaction().map_err(self.err())?;
+        for (run, snap) in snapshots {
+            tx.prepare_cached(
+                "INSERT OR REPLACE INTO checkpoints (run_id, generation, data) VALUES (?1, ?2, ?3)",
+            )
+            .and_then(|mut st| st.execute(params![*run as i64, snap.generation, snap.data]))
+            .map_err(self.err())?;
+            tx.prepare_cached("DELETE FROM results WHERE run_id = ?1 AND step < ?2")
+                .and_then(|mut st| st.execute(params![*run as i64, snap.step]))
+                .map_err(self.err())?;
+        }
+        tx.commit().map_err(self.err())
+    }
+
+    /// A run's logged results from step `from` on, in step order.
+    pub fn results_from(&self, run_id: u64, from: u32) -> Result<Vec<(u32, Vec<u8>)>, StoreError> {
+        let conn = self.conn.lock().expect("store lock");
+        let mut stmt = conn
+            .prepare_cached(
+                "SELECT step, data FROM results WHERE run_id = ?1 AND step >= ?2 ORDER BY step",
+            )
+            .map_err(self.err())?;
+        stmt.query_map(params![run_id as i64, from], |r| Ok((r.get(0)?, r.get(1)?)))
+            .map_err(self.err())?
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(self.err())
     }
 
     /// Sets a run's state (and pause reason).

@@ -18,7 +18,7 @@ use master::neat::mutate::{
     Draft, Innovations, ModuleMutation, add_link, add_node, module_mutation, mutate_weights,
 };
 use master::neat::population::EvalResult;
-use master::run::{GenerationRecord, Run};
+use master::run::{GenerationRecord, Run, encode_results};
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
 
@@ -410,6 +410,59 @@ fn a_restored_checkpoint_continues_identically() {
     assert_eq!(history_a.len(), 40);
     assert_eq!(history_a, history_b);
     assert_eq!(a.checkpoint_bytes(), c.checkpoint_bytes());
+}
+
+#[test]
+fn a_snapshot_plus_the_results_log_rebuilds_the_run() {
+    // The master stores a snapshot every few steps and each step's results
+    // in between; replaying the log onto the snapshot must give the state
+    // the live run reached, bit for bit, and carry on identically.
+    let mut live = small_run(78);
+    let mut log = Vec::new();
+    let mut snapshot = None;
+    for k in 0..30u32 {
+        assert_eq!(live.step(), k);
+        if k == 12 {
+            snapshot = Some(live.checkpoint_bytes());
+        }
+        let results = evaluate_pending(&live, ProfileKind::Corrected, 2);
+        log.push((k, encode_results(&results)));
+        live.next_generation(results).unwrap();
+    }
+    let mut rebuilt = Run::restore_bytes(&snapshot.unwrap()).unwrap();
+    assert_eq!(rebuilt.step(), 12);
+    // Steps before the snapshot are skipped, the rest applied in order.
+    rebuilt
+        .replay(log.iter().map(|(k, b)| (*k, b.as_slice())))
+        .unwrap();
+    assert_eq!(rebuilt.step(), 30);
+    assert_eq!(rebuilt.checkpoint_bytes(), live.checkpoint_bytes());
+    for _ in 0..5 {
+        assert_eq!(step(&mut rebuilt), step(&mut live));
+    }
+    // A hole in the log and a damaged entry are errors, not a silent fork.
+    let mut gap = Run::restore_bytes(&live.checkpoint_bytes()).unwrap();
+    let next = gap.step();
+    let results = encode_results(&evaluate_pending(&gap, ProfileKind::Corrected, 2));
+    let e = gap
+        .replay([(next + 1, results.as_slice())])
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains(&format!("from step {next} to step {}", next + 1)),
+        "{e}"
+    );
+    let e = gap
+        .replay([(next, &results[..results.len() - 3])])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains(&format!("stored results of step {next}")), "{e}");
+    let e = gap
+        .replay([(next, &b"nonsense"[..])])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("wrong magic"), "{e}");
+    assert_eq!(gap.step(), next, "nothing was applied");
 }
 
 #[test]

@@ -10,6 +10,7 @@
 //! signals, one-line argument errors, stdout), written once.
 
 pub mod convert;
+pub mod encoded;
 #[cfg(feature = "process")]
 pub mod process;
 pub mod transport;

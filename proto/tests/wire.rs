@@ -163,3 +163,49 @@ fn bad_wire_genomes_and_enums_are_errors() {
         let _ = proto::v1::WorkerMessage::decode(bytes.as_slice());
     }
 }
+
+#[test]
+fn the_masters_pre_encoded_messages_are_the_contracts_bytes() {
+    // proto::encoded must be v1::MasterMessage on the wire, field by field,
+    // or workers would misread leases: encode both ways and compare, then
+    // decode the master's bytes as the worker does.
+    use proto::encoded;
+    use proto::v1::master_message::Body;
+    let genomes: Vec<_> = Method::ALL
+        .iter()
+        .enumerate()
+        .map(|(k, &m)| genome_to_wire(&sample_genome(Domain::TeamPatrol, m, k as u64 + 3, 3)))
+        .collect();
+    let messages = [
+        Body::Assign(proto::v1::Assign {
+            lease_id: u64::MAX - 3,
+            attempt: 7,
+            deadline_unix_ms: -5,
+            run_id: 960,
+            generation: 123_456,
+            domain: proto::v1::Domain::TwoRooms as i32,
+            method: proto::v1::Method::Mmr as i32,
+            profile: proto::v1::Profile::Original as i32,
+            genomes,
+        }),
+        Body::Assign(proto::v1::Assign::default()),
+        Body::Welcome(proto::v1::Welcome {
+            worker_id: "17".into(),
+            heartbeat_ms: 2000,
+        }),
+        Body::Revoke(proto::v1::Revoke { lease_id: 9 }),
+        Body::Drain(proto::v1::Drain {
+            reason: "shutting down".into(),
+        }),
+    ];
+    for body in messages {
+        let theirs = proto::v1::MasterMessage { body: Some(body) };
+        let ours = encoded::MasterMessage::from(theirs.clone());
+        let bytes = ours.encode_to_vec();
+        assert_eq!(bytes, theirs.encode_to_vec(), "{theirs:?}");
+        assert_eq!(
+            proto::v1::MasterMessage::decode(bytes.as_slice()).unwrap(),
+            theirs
+        );
+    }
+}

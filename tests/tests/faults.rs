@@ -2,8 +2,11 @@
 //! and asserts that its final history (every generation's champion fitness
 //! bits and genome) equals the undisturbed standalone run's:
 //! - workers SIGKILLed and restarted at seeded random points, 24 times;
-//! - the master SIGKILLed and restarted 6 times, once inside a checkpoint
+//! - the master SIGKILLed and restarted 6 times, once inside a step's
 //!   transaction (the `MBH_FAULT_CHECKPOINT_DELAY_MS` hook holds it open);
+//! - the master SIGKILLed right after a snapshot, just before the next one
+//!   (so a restart replays the most logged steps) and inside a snapshot's
+//!   transaction (`MBH_FAULT_SNAPSHOT_DELAY_MS`);
 //! - a worker SIGSTOPped past its lease deadline, then SIGCONTed: its stale
 //!   results are ignored and counted (`mbh_stale_results_total`);
 //! - workers joining and leaving (SIGTERM) during the run.
@@ -164,6 +167,95 @@ fn six_master_kills_one_inside_a_checkpoint_change_nothing() {
         history(&db),
         reference,
         "history after {kills} master kills"
+    );
+}
+
+/// The generation of the run's latest snapshot (0: none yet).
+fn snapshot_generation(db: &Path) -> i64 {
+    count(db, "SELECT coalesce(max(generation), 0) FROM checkpoints")
+}
+
+#[test]
+fn master_kills_around_snapshots_change_nothing() {
+    const EVERY: &str = "5";
+    let dir = TempDir::new("faults-snapshots");
+    let toml = experiment(&dir, "snapshot-kills", 150, 120);
+    let reference = standalone_history(&dir, &toml, 2);
+    let port = free_port();
+    let db = dir.join("served.sqlite");
+    let _w1 = start_worker(&dir, port, "w1", &[]);
+    let _w2 = start_worker(&dir, port, "w2", &[]);
+    let flags = ["--snapshot-generations", EVERY];
+    let mut m = start_master(&dir, port, &db, &flags, "master-0.log");
+    submit(port, &toml);
+    let poll = |what: &str, f: &mut dyn FnMut() -> bool| {
+        let end = Instant::now() + Duration::from_secs(120);
+        while !f() {
+            assert!(Instant::now() < end, "timed out waiting for {what}");
+            assert!(!done(&db), "the run finished before {what}: lengthen it");
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    };
+    for round in 0..2 {
+        // Right after a snapshot commits: nothing or little to replay.
+        let seen = snapshot_generation(&db);
+        poll("a new snapshot", &mut || snapshot_generation(&db) > seen);
+        m.kill();
+        m = start_master(&dir, port, &db, &flags, &format!("master-a{round}.log"));
+        // Just before the next: the log holds the most steps.
+        let base = snapshot_generation(&db);
+        poll("the step before the next snapshot", &mut || {
+            max_generation(&db) as i64 >= base + 4
+        });
+        m.kill();
+        assert!(
+            count(&db, "SELECT count(*) FROM results") >= 3,
+            "the restart has logged steps to replay"
+        );
+        m = start_master(&dir, port, &db, &flags, &format!("master-b{round}.log"));
+    }
+    // Inside a snapshot's transaction: the hook holds it open after the
+    // snapshot row is written, before the commit.
+    m.kill();
+    let log = dir.join("master-hook.log");
+    let (generation, snapshot) = (max_generation(&db), snapshot_generation(&db));
+    let mut hooked = Proc::start_env(
+        "master",
+        &[
+            "serve",
+            "--listen",
+            &format!("127.0.0.1:{port}"),
+            "--db",
+            db.to_str().unwrap(),
+            "--snapshot-generations",
+            EVERY,
+        ],
+        &log,
+        &[("MBH_FAULT_SNAPSHOT_DELAY_MS", "3000")],
+    );
+    let end = Instant::now() + Duration::from_secs(120);
+    while !std::fs::read_to_string(&log)
+        .unwrap_or_default()
+        .contains("fault injection: snapshot transaction open")
+    {
+        assert!(Instant::now() < end, "no snapshot write began");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(500));
+    hooked.kill();
+    assert_eq!(
+        snapshot_generation(&db),
+        snapshot,
+        "the killed snapshot left nothing behind"
+    );
+    assert!(max_generation(&db) < generation + 5);
+    let _m = start_master(&dir, port, &db, &flags, "master-last.log");
+    wait_done(&db, Duration::from_secs(300));
+    assert_eq!(history(&db), reference, "history after 5 master kills");
+    assert_eq!(
+        count(&db, "SELECT count(*) FROM results"),
+        0,
+        "a finished run is stored whole, with no log"
     );
 }
 

@@ -154,6 +154,14 @@ pub(crate) struct ServeArgs {
     /// Shortest lease deadline, seconds.
     #[arg(long, default_value_t = 30)]
     pub(crate) lease_min_secs: u64,
+    /// Store each run's full state at least every this many generations;
+    /// in between only each generation's results are stored, and a restart
+    /// replays them (docs/reliability.md).
+    #[arg(long, default_value_t = 25, value_parser = clap::value_parser!(u32).range(1..))]
+    pub(crate) snapshot_generations: u32,
+    /// ... and at least this often per run, seconds.
+    #[arg(long, default_value_t = 60.0)]
+    pub(crate) snapshot_seconds: f64,
 }
 
 /// Run an experiment on this machine: a loopback master and local workers.
@@ -198,9 +206,21 @@ pub(crate) struct BenchMasterArgs {
     /// Slots each session announces.
     #[arg(long, default_value_t = 16)]
     pub(crate) slots: u32,
-    /// Measured seconds (after a 2 s warm-up).
+    /// Measured seconds (after a 2 s warm-up, 5 s with --eval-ms).
     #[arg(long, default_value_t = 10.0)]
     pub(crate) seconds: f64,
+    /// Simulate a cluster: each slot takes this long per genome (a timer,
+    /// no computation) instead of answering at once; prints slot utilisation.
+    #[arg(long, default_value_t = 0.0)]
+    pub(crate) eval_ms: f64,
+    /// Drive this experiment TOML instead of the built-in 16-run dual task
+    /// (for example experiments/paper.toml: all 960 runs in one master).
+    #[arg(long)]
+    pub(crate) experiment: Option<PathBuf>,
+    /// After the window, SIGKILL the master and time a restart on its
+    /// database until the first lease.
+    #[arg(long)]
+    pub(crate) restart: bool,
     /// Print JSON instead of text.
     #[arg(long)]
     pub(crate) json: bool,

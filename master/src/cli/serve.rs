@@ -5,7 +5,7 @@ use std::time::Duration;
 
 use anyhow::{Context, bail};
 use master::scheduler::SchedulerConfig;
-use master::service::{Master, ServeOptions, serve as serve_master};
+use master::service::{Master, ServeOptions, SnapshotPolicy, serve as serve_master};
 use proto::process::{LogFormat, init_logging, shutdown_signal};
 use proto::transport::read_token;
 use tokio::net::TcpListener;
@@ -28,6 +28,13 @@ pub(super) async fn serve(a: ServeArgs, log: LogFormat) -> anyhow::Result<()> {
             heartbeat: Duration::from_millis(a.heartbeat_ms),
             min_deadline: Duration::from_secs(a.lease_min_secs),
             ..SchedulerConfig::default()
+        },
+        snapshots: SnapshotPolicy {
+            generations: a.snapshot_generations,
+            interval: Duration::try_from_secs_f64(a.snapshot_seconds)
+                .ok()
+                .filter(|d| !d.is_zero())
+                .context("--snapshot-seconds must be a positive number of seconds")?,
         },
     };
     let tls = opts.tls.clone();

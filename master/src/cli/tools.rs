@@ -8,18 +8,38 @@ use proto::outln;
 
 use super::args::BenchMasterArgs;
 
-/// Measures the master's own cost with instant-answer sessions and prints it.
+/// Measures the master's own cost with bench-only sessions and prints it.
 pub(super) async fn bench_master(a: BenchMasterArgs) -> anyhow::Result<()> {
     let exe = std::env::current_exe().context("cannot find this executable")?;
-    let b = master::bench::run(&exe, a.connections, a.slots, a.seconds).await?;
+    let experiment = match &a.experiment {
+        Some(p) => Some(
+            std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?,
+        ),
+        None => None,
+    };
+    let options = master::bench::BenchOptions {
+        connections: a.connections,
+        slots: a.slots,
+        seconds: a.seconds,
+        eval_ms: a.eval_ms,
+        experiment,
+        restart: a.restart,
+    };
+    let b = master::bench::run(&exe, &options).await?;
     if a.json {
         outln!("{}", serde_json::to_string(&b)?)?;
         return Ok(());
     }
+    let answers = if b.eval_ms > 0.0 {
+        format!("simulated slots of {} ms per genome", b.eval_ms)
+    } else {
+        "instant answers".to_string()
+    };
     outln!(
-        "master overhead, bench-only instant-answer client: {} sessions x {} slots, {:.1} s",
+        "master overhead, bench-only client ({answers}): {} sessions x {} slots, {} runs, {:.1} s",
         b.connections,
         b.slots,
+        b.runs,
         b.seconds
     )?;
     outln!(
@@ -32,6 +52,20 @@ pub(super) async fn bench_master(a: BenchMasterArgs) -> anyhow::Result<()> {
         b.master_cpu_seconds,
         b.evaluations
     )?;
+    outln!(
+        "master memory               {:>12.0} MiB resident ({:.0} MiB peak)",
+        b.master_rss_mib,
+        b.master_peak_rss_mib
+    )?;
+    if let Some(u) = b.slot_utilisation {
+        outln!("slot utilisation            {:>12.1} %", u * 100.0)?;
+    }
+    if let Some((p50, p99)) = b.lease_rtt_ms {
+        outln!("lease round trip            {p50:>12.1} ms p50, {p99:.1} ms p99")?;
+    }
+    if let Some(t) = b.restart_to_first_lease_seconds {
+        outln!("restart to first lease      {t:>12.2} s (after SIGKILL)")?;
+    }
     outln!(
         "dual-task 1M evaluation     {:>12.1} us on one worker core",
         b.dual_task_evaluation_micros

@@ -3,13 +3,17 @@
 //!
 //! [`Master`] ties the [`Store`] (what survives a restart) to the
 //! [`Scheduler`] (what is in flight). Completed generations are applied on a
-//! blocking thread: the run reproduces, and the generation's summary and
-//! the run's checkpoint are written in one transaction before the next
-//! generation is scheduled.
+//! blocking thread per run, in parallel: the run reproduces, serialises its
+//! step (results, summary, champion, and every few generations a snapshot)
+//! and encodes its next genomes; the one [`Writer`] commits the step, shared
+//! with other runs' steps, before the next generation is scheduled. At
+//! start every unfinished run is rebuilt from its snapshot and the results
+//! logged since, in parallel across runs.
 
 pub mod auth;
 pub mod control;
 pub mod work;
+pub mod writer;
 
 use std::collections::HashMap;
 use std::net::SocketAddr;
@@ -25,10 +29,10 @@ use tokio_stream::wrappers::TcpListenerStream;
 use tonic::transport::{Identity, Server, ServerTlsConfig};
 
 use crate::experiment::RunPlan;
-use crate::run::Run;
-use crate::run::RunState;
+use crate::run::{Run, RunState, encode_results};
 use crate::scheduler::{Scheduler, SchedulerConfig};
-use crate::store::{Store, StoreError};
+use crate::store::{GenerationWrite, SnapshotWrite, StepWrite, Store, StoreError};
+use writer::Writer;
 
 /// The code version stored with every run.
 pub const CODE_VERSION: &str = env!("CARGO_PKG_VERSION");
@@ -44,6 +48,29 @@ pub struct RunMeta {
     pub evaluations: u64,
     /// When this process started scheduling it, and at which generation.
     pub started: (Instant, u32),
+    /// The step of its latest stored snapshot, and when this process
+    /// wrote one (or loaded the run).
+    pub snapshot: (u32, Instant),
+}
+
+/// How often a run's full state is stored; between snapshots only each
+/// step's results are (`docs/reliability.md`). Recovery replays at most
+/// this many steps per run.
+#[derive(Debug, Clone, Copy)]
+pub struct SnapshotPolicy {
+    /// A snapshot at least every this many steps (at least 1).
+    pub generations: u32,
+    /// And at least this often per run.
+    pub interval: Duration,
+}
+
+impl Default for SnapshotPolicy {
+    fn default() -> Self {
+        SnapshotPolicy {
+            generations: 25,
+            interval: Duration::from_secs(60),
+        }
+    }
 }
 
 /// The master's shared state.
@@ -60,6 +87,8 @@ pub struct Master {
     pub token: Option<String>,
     /// Per-generation summaries for WatchRun.
     pub events: broadcast::Sender<v1::GenerationSummary>,
+    writer: Writer,
+    snapshots: SnapshotPolicy,
     draining: AtomicBool,
 }
 
@@ -76,6 +105,8 @@ pub struct ServeOptions {
     pub metrics: Option<SocketAddr>,
     /// Scheduler knobs.
     pub scheduler: SchedulerConfig,
+    /// When runs' full states are stored.
+    pub snapshots: SnapshotPolicy,
 }
 
 /// Why the master could not start or serve.
@@ -96,6 +127,9 @@ pub enum ServeError {
     /// Metrics.
     #[error("metrics on {addr}: {detail}")]
     Metrics { addr: SocketAddr, detail: String },
+    /// The writer thread.
+    #[error("cannot start the database writer: {0}")]
+    Writer(std::io::Error),
 }
 
 fn now() -> Instant {
@@ -103,38 +137,69 @@ fn now() -> Instant {
 }
 
 impl Master {
-    /// Opens the store and reloads every unfinished run.
+    /// Opens the store and reloads every unfinished run (in parallel: each
+    /// replays its results since its snapshot).
     pub fn open(opts: &ServeOptions) -> Result<Arc<Master>, ServeError> {
         let store = Arc::new(Store::open(&opts.db)?);
         let fingerprint = common::fingerprint::fingerprint();
         let (events, _) = broadcast::channel(4096);
         let master = Arc::new(Master {
+            writer: Writer::start(Arc::clone(&store)).map_err(ServeError::Writer)?,
             store,
             sched: Mutex::new(Scheduler::new(opts.scheduler.clone())),
             meta: Mutex::new(HashMap::new()),
             fingerprint,
             token: opts.token.clone(),
             events,
+            snapshots: SnapshotPolicy {
+                generations: opts.snapshots.generations.max(1),
+                ..opts.snapshots
+            },
             draining: AtomicBool::new(false),
         });
-        for row in master.store.runs(None)? {
-            if matches!(
-                row.state,
-                RunState::Running | RunState::Pending | RunState::Paused
-            ) {
-                master.load_run(
-                    row.id,
-                    row.plan.clone(),
-                    row.evaluations,
-                    row.state,
-                    &row.pause_reason,
-                )?;
+        let rows: Vec<_> = master
+            .store
+            .runs(None)?
+            .into_iter()
+            .filter(|r| {
+                matches!(
+                    r.state,
+                    RunState::Running | RunState::Pending | RunState::Paused
+                )
+            })
+            .collect();
+        let threads = std::thread::available_parallelism()
+            .map_or(1, |n| n.get())
+            .min(rows.len())
+            .max(1);
+        let next = std::sync::atomic::AtomicUsize::new(0);
+        let failed = Mutex::new(None);
+        std::thread::scope(|scope| {
+            for _ in 0..threads {
+                scope.spawn(|| {
+                    while let Some(row) = rows.get(next.fetch_add(1, Ordering::Relaxed)) {
+                        let loaded = master.load_run(
+                            row.id,
+                            row.plan.clone(),
+                            row.evaluations,
+                            row.state,
+                            &row.pause_reason,
+                        );
+                        if let Err(e) = loaded {
+                            failed.lock().expect("error slot").get_or_insert(e);
+                        }
+                    }
+                });
             }
+        });
+        if let Some(e) = failed.into_inner().expect("error slot") {
+            return Err(e);
         }
         Ok(master)
     }
 
-    /// Starts scheduling a stored run from its checkpoint (or from generation 0).
+    /// Starts scheduling a stored run: its snapshot (or generation 0) and
+    /// then every result set logged since, replayed.
     pub fn load_run(
         &self,
         id: u64,
@@ -143,18 +208,20 @@ impl Master {
         state: RunState,
         reason: &str,
     ) -> Result<(), ServeError> {
-        let run =
-            match self.store.checkpoint(id)? {
-                Some(bytes) => Run::restore_bytes(&bytes).map_err(|e| ServeError::Run {
-                    run: id,
-                    detail: e.to_string(),
-                })?,
-                None => Run::new(plan.domain, plan.method, plan.config.clone(), plan.seed)
-                    .map_err(|e| ServeError::Run {
-                        run: id,
-                        detail: e.to_string(),
-                    })?,
-            };
+        let bad = |e: crate::run::RunError| ServeError::Run {
+            run: id,
+            detail: e.to_string(),
+        };
+        let mut run = match self.store.checkpoint(id)? {
+            Some(bytes) => Run::restore_bytes(&bytes).map_err(bad)?,
+            None => {
+                Run::new(plan.domain, plan.method, plan.config.clone(), plan.seed).map_err(bad)?
+            }
+        };
+        let snapshot_step = run.step();
+        let log = self.store.results_from(id, snapshot_step)?;
+        run.replay(log.iter().map(|(k, b)| (*k, b.as_slice())))
+            .map_err(bad)?;
         let generation = run.generation();
         let mut s = self.sched.lock().expect("scheduler lock");
         s.add_run(id, run, plan.profile);
@@ -168,6 +235,7 @@ impl Master {
                 plan,
                 evaluations,
                 started: (now(), generation),
+                snapshot: (snapshot_step, now()),
             },
         );
         Ok(())
@@ -200,6 +268,8 @@ impl Master {
         let Some(meta) = self.meta.lock().expect("meta lock").get(&run_id).cloned() else {
             return;
         };
+        let step = run.step();
+        let logged = encode_results(&results);
         let record = match run.next_generation(results) {
             Ok(r) => r,
             Err(e) => {
@@ -208,54 +278,68 @@ impl Master {
             }
         };
         let evaluations = meta.evaluations + n;
-        if let Some(m) = self.meta.lock().expect("meta lock").get_mut(&run_id) {
-            m.evaluations = evaluations;
-        }
-        let Some(record) = record else {
-            // Generation 0 (initialisation) is not logged; go on.
-            let mut s = self.sched.lock().expect("scheduler lock");
-            s.install(run_id, run);
-            if !self.draining.load(Ordering::SeqCst) {
-                s.pump(now());
-            }
-            return;
-        };
         let plan = &meta.plan;
-        let done = record.stats.generation >= plan.generations
-            || plan
-                .stop_at_fitness
-                .is_some_and(|s| record.stats.champion_fitness >= s);
+        let done = record.as_ref().is_some_and(|r| {
+            r.stats.generation >= plan.generations
+                || plan
+                    .stop_at_fitness
+                    .is_some_and(|s| r.stats.champion_fitness >= s)
+        });
         let state = if done {
             RunState::Done
         } else {
             RunState::Running
         };
-        if let Err(e) = self.store.record_generation(
+        // A finished run's last state is always stored whole, so a done run
+        // has a snapshot and no log.
+        let (snapshot_step, snapshot_at) = meta.snapshot;
+        let snapshot = (done
+            || run.step() - snapshot_step >= self.snapshots.generations
+            || snapshot_at.elapsed() >= self.snapshots.interval)
+            .then(|| SnapshotWrite {
+                generation: run.generation(),
+                step: run.step(),
+                data: run.checkpoint_bytes(),
+            });
+        let snapshotted = snapshot.as_ref().map(|s| s.step);
+        let write = StepWrite {
             run_id,
-            &record,
-            &run.checkpoint_bytes(),
+            step,
+            results: logged,
+            generation: record.as_ref().map(GenerationWrite::of),
+            snapshot,
             state,
-            evaluations,
-        ) {
-            tracing::error!(run = run_id, error = %e, "could not store a generation; pausing the run");
-            self.sched
-                .lock()
-                .expect("scheduler lock")
-                .install(run_id, run);
-            self.pause_run(run_id, format!("database write failed: {e}"));
+            evaluations_total: evaluations,
+        };
+        // The next generation's wire genomes, encoded here rather than
+        // under the scheduler's lock.
+        let genomes = (!done).then(|| Scheduler::wire_pending(&run));
+        if let Err(e) = self.writer.commit(write) {
+            self.reload_paused(run_id, format!("database write failed: {e}"));
             return;
+        }
+        if let Some(m) = self.meta.lock().expect("meta lock").get_mut(&run_id) {
+            m.evaluations = evaluations;
+            if let Some(k) = snapshotted {
+                m.snapshot = (k, now());
+            }
         }
         {
             let mut s = self.sched.lock().expect("scheduler lock");
-            if done {
-                s.remove_run(run_id);
-            } else {
-                s.install(run_id, run);
+            match genomes {
+                None => {
+                    s.remove_run(run_id);
+                }
+                Some(genomes) => s.install(run_id, run, genomes),
             }
             if !self.draining.load(Ordering::SeqCst) {
                 s.pump(now());
             }
         }
+        let Some(record) = record else {
+            // Generation 0 (initialisation) has no summary.
+            return;
+        };
         if done {
             tracing::info!(
                 run = run_id,
@@ -267,6 +351,65 @@ impl Master {
         let _ = self
             .events
             .send(crate::wire::summary_to_wire(run_id, &record.stats, state));
+    }
+
+    /// A step could not be stored: the run in memory is ahead of the
+    /// database, so it is rebuilt from the database (snapshot and log) and
+    /// paused; ResumeRun continues it from there.
+    fn reload_paused(&self, run_id: u64, reason: String) {
+        tracing::error!(run = run_id, reason = %reason, "could not store a step; reloading and pausing the run");
+        self.sched
+            .lock()
+            .expect("scheduler lock")
+            .remove_run(run_id);
+        self.meta.lock().expect("meta lock").remove(&run_id);
+        if let Err(e) = self.store.set_state(run_id, RunState::Paused, &reason) {
+            tracing::error!(run = run_id, error = %e, "could not store the pause");
+        }
+        let reloaded = self
+            .store
+            .run(run_id)
+            .map_err(ServeError::from)
+            .and_then(|row| {
+                self.load_run(run_id, row.plan, row.evaluations, RunState::Paused, &reason)
+            });
+        if let Err(e) = reloaded {
+            tracing::error!(run = run_id, error = %e, "could not reload the run; restart the master to continue it");
+        }
+    }
+
+    /// Stores a snapshot of every run that is between generations and has
+    /// steps since its last one (at shutdown, so that a restart replays
+    /// nothing). Returns how many were written.
+    pub fn snapshot_idle(&self) -> Result<usize, StoreError> {
+        let due: Vec<(u64, SnapshotWrite)> = {
+            let s = self.sched.lock().expect("scheduler lock");
+            let meta = self.meta.lock().expect("meta lock");
+            s.run_ids()
+                .into_iter()
+                .filter_map(|id| {
+                    let run = s.run(id)?.run.as_ref()?;
+                    (meta.get(&id)?.snapshot.0 < run.step()).then(|| {
+                        (
+                            id,
+                            SnapshotWrite {
+                                generation: run.generation(),
+                                step: run.step(),
+                                data: run.checkpoint_bytes(),
+                            },
+                        )
+                    })
+                })
+                .collect()
+        };
+        self.store.write_snapshots(&due)?;
+        let mut meta = self.meta.lock().expect("meta lock");
+        for (id, snap) in &due {
+            if let Some(m) = meta.get_mut(id) {
+                m.snapshot = (snap.step, now());
+            }
+        }
+        Ok(due.len())
     }
 
     /// Pauses a run with a reason (stored and shown by GetRun).
@@ -365,7 +508,7 @@ pub async fn serve(
         .set_serving::<v1::control_server::ControlServer<control::ControlService>>()
         .await;
     health
-        .set_serving::<v1::work_server::WorkServer<work::WorkService>>()
+        .set_serving::<proto::encoded::work_server::WorkServer<work::WorkService>>()
         .await;
     let reflection_v1 = tonic_reflection::server::Builder::configure()
         .register_encoded_file_descriptor_set(FILE_DESCRIPTOR_SET)
@@ -380,9 +523,10 @@ pub async fn serve(
     let control =
         v1::control_server::ControlServer::new(control::ControlService::new(Arc::clone(&master)))
             .max_decoding_message_size(MAX_MESSAGE_BYTES);
-    let work = v1::work_server::WorkServer::new(work::WorkService::new(Arc::clone(&master)))
-        .max_decoding_message_size(MAX_MESSAGE_BYTES)
-        .max_encoding_message_size(64 << 20);
+    let work =
+        proto::encoded::work_server::WorkServer::new(work::WorkService::new(Arc::clone(&master)))
+            .max_decoding_message_size(MAX_MESSAGE_BYTES)
+            .max_encoding_message_size(64 << 20);
     let mut builder = Server::builder();
     if let Some((cert, key)) = tls {
         let read = |p: &PathBuf| {
@@ -414,9 +558,16 @@ pub async fn serve(
         while drain_master.live_leases() > 0 && Instant::now() < deadline {
             tokio::time::sleep(Duration::from_millis(100)).await;
         }
-        // Let the last generation's write finish, then end the sessions so
-        // the graceful shutdown does not wait on open streams.
+        // Let the last generation's write finish, store every idle run
+        // whole, then end the sessions so the graceful shutdown does not
+        // wait on open streams.
         tokio::time::sleep(Duration::from_millis(300)).await;
+        let m = Arc::clone(&drain_master);
+        match tokio::task::spawn_blocking(move || m.snapshot_idle()).await {
+            Ok(Ok(n)) => tracing::info!(runs = n, "snapshots written"),
+            Ok(Err(e)) => tracing::error!(error = %e, "could not write the shutdown snapshots"),
+            Err(e) => tracing::error!(error = %e, "the shutdown snapshots panicked"),
+        }
         drain_master.close_sessions();
         let _ = stop_tx.send(());
     };

@@ -9,7 +9,7 @@ use std::pin::Pin;
 use std::sync::Arc;
 use std::time::Instant;
 
-use proto::{PROTOCOL_VERSION, v1};
+use proto::{PROTOCOL_VERSION, encoded, v1};
 use tokio::sync::mpsc;
 use tokio_stream::wrappers::ReceiverStream;
 use tokio_stream::{Stream, StreamExt};
@@ -33,10 +33,11 @@ impl WorkService {
     }
 }
 
-type MasterStream = Pin<Box<dyn Stream<Item = Result<v1::MasterMessage, Status>> + Send + 'static>>;
+type MasterStream =
+    Pin<Box<dyn Stream<Item = Result<encoded::MasterMessage, Status>> + Send + 'static>>;
 
 #[tonic::async_trait]
-impl v1::work_server::Work for WorkService {
+impl proto::encoded::work_server::Work for WorkService {
     type SessionStream = MasterStream;
 
     async fn session(
@@ -97,8 +98,8 @@ impl v1::work_server::Work for WorkService {
             .config
             .heartbeat
             .as_millis() as u32;
-        let welcome = v1::MasterMessage {
-            body: Some(v1::master_message::Body::Welcome(v1::Welcome {
+        let welcome = encoded::MasterMessage {
+            body: Some(encoded::Body::Welcome(v1::Welcome {
                 worker_id: id.to_string(),
                 heartbeat_ms,
             })),

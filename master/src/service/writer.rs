@@ -1,0 +1,65 @@
+//! The master's single SQLite writer: applied steps from every run, grouped
+//! into shared transactions (group commit).
+//!
+//! SQLite allows one writer at a time, so the runs' blocking threads do all
+//! the CPU work (reproduction, serialising results, champions and
+//! snapshots) in parallel and hand the finished [`StepWrite`] to this
+//! thread, which waits on the commit for them. Whatever queued while one
+//! transaction was committing goes into the next, so under load many runs'
+//! generations share one commit, and with one run at a time nothing waits.
+
+use std::sync::Arc;
+use std::sync::mpsc;
+
+use crate::store::{StepWrite, Store};
+
+/// Most steps in one transaction (a bound on its size, not a wait).
+pub const MAX_GROUP: usize = 256;
+
+struct Job {
+    write: StepWrite,
+    done: mpsc::SyncSender<Result<(), String>>,
+}
+
+/// A handle to the writer thread; the thread ends when the last handle drops.
+pub struct Writer {
+    jobs: mpsc::Sender<Job>,
+}
+
+impl Writer {
+    /// Starts the writer thread over `store`.
+    pub fn start(store: Arc<Store>) -> std::io::Result<Writer> {
+        let (jobs, rx) = mpsc::channel::<Job>();
+        std::thread::Builder::new()
+            .name("mbh-writer".into())
+            .spawn(move || {
+                while let Ok(first) = rx.recv() {
+                    let mut group = vec![first];
+                    while group.len() < MAX_GROUP {
+                        match rx.try_recv() {
+                            Ok(j) => group.push(j),
+                            Err(_) => break,
+                        }
+                    }
+                    let writes: Vec<&StepWrite> = group.iter().map(|j| &j.write).collect();
+                    let result = store.write_steps(&writes).map_err(|e| e.to_string());
+                    metrics::histogram!("mbh_commit_steps").record(group.len() as f64);
+                    for j in group {
+                        let _ = j.done.send(result.clone());
+                    }
+                }
+            })?;
+        Ok(Writer { jobs })
+    }
+
+    /// Stores one step, waiting until its transaction has committed
+    /// (Err: the transaction failed, with SQLite's message).
+    pub fn commit(&self, write: StepWrite) -> Result<(), String> {
+        let (done, wait) = mpsc::sync_channel(1);
+        self.jobs
+            .send(Job { write, done })
+            .map_err(|_| "the database writer has stopped".to_string())?;
+        wait.recv()
+            .unwrap_or_else(|_| Err("the database writer has stopped".into()))
+    }
+}
