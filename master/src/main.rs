@@ -6,6 +6,13 @@ use std::process::ExitCode;
 
 use proto::process::{exit_code, parse_args};
 
+/// mimalloc instead of glibc's malloc: the master makes and drops many
+/// small genomes per generation on several threads, and glibc's allocator
+/// took about a fifth of its CPU (`docs/performance.md` section 3).
+/// Allocation never changes a result.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 fn main() -> ExitCode {
     let cli = match parse_args::<cli::Cli>() {
         Ok(cli) => cli,

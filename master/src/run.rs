@@ -403,7 +403,6 @@ impl Run {
     /// bit). About a quarter of the all-JSON size and far cheaper to write:
     /// the master writes one per run and generation (`docs/performance.md`).
     pub fn checkpoint_bytes(&self) -> Vec<u8> {
-        use prost::Message;
         let header = serde_json::to_vec(&CheckpointHeader::of(self))
             .expect("a checkpoint header always serialises");
         let mut out = Vec::with_capacity(header.len() + 1024 * self.population.individuals.len());
@@ -411,9 +410,10 @@ impl Run {
         out.extend_from_slice(&(header.len() as u32).to_le_bytes());
         out.extend_from_slice(&header);
         for i in &self.population.individuals {
-            proto::genome_to_wire(&i.genome)
-                .encode_length_delimited(&mut out)
-                .expect("a Vec grows as needed");
+            // A length-delimited Genome message, written straight from the genome.
+            let genome = proto::encoded::encode_core_genome(&i.genome);
+            prost::encoding::encode_varint(genome.len() as u64, &mut out);
+            out.extend_from_slice(&genome);
         }
         out
     }

@@ -214,7 +214,7 @@ impl Scheduler {
     pub fn wire_pending(run: &Run) -> Vec<prost::bytes::Bytes> {
         run.pending()
             .into_iter()
-            .map(|(_, g)| encoded::encode_genome(&proto::genome_to_wire(g)))
+            .map(|(_, g)| encoded::encode_core_genome(g))
             .collect()
     }
 

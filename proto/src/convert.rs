@@ -106,48 +106,50 @@ pub fn profile_from_wire(value: i32, field: &'static str) -> Result<ProfileKind,
 
 /// The compact wire form of a genome.
 pub fn genome_to_wire(g: &CoreGenome) -> v1::Genome {
-    use genome::{Activation as A, InputName as I, NeuronKind as K};
     v1::Genome {
-        neurons: g
-            .neurons()
-            .iter()
-            .map(|n| v1::Neuron {
-                id: n.id,
-                kind: match n.kind {
-                    K::Bias => v1::NeuronKind::Bias,
-                    K::Input => v1::NeuronKind::Input,
-                    K::Output => v1::NeuronKind::Output,
-                    K::Hidden => v1::NeuronKind::Hidden,
-                } as i32,
-                activation: match n.activation {
-                    None => v1::Activation::Unspecified,
-                    Some(A::BipolarSigmoid) => v1::Activation::BipolarSigmoid,
-                    Some(A::Gaussian) => v1::Activation::Gaussian,
-                    Some(A::Abs) => v1::Activation::Abs,
-                    Some(A::Sine) => v1::Activation::Sine,
-                } as i32,
-                input: match n.input {
-                    None => v1::InputName::Unspecified,
-                    Some(I::X1) => v1::InputName::X1,
-                    Some(I::Y1) => v1::InputName::Y1,
-                    Some(I::X2) => v1::InputName::X2,
-                    Some(I::Y2) => v1::InputName::Y2,
-                    Some(I::Z) => v1::InputName::Z,
-                    Some(I::S) => v1::InputName::S,
-                } as i32,
-            })
-            .collect(),
-        links: g
-            .links()
-            .iter()
-            .map(|l| v1::Link {
-                innovation: l.innovation,
-                source: l.source,
-                target: l.target,
-                weight: l.weight,
-                enabled: l.enabled,
-            })
-            .collect(),
+        neurons: g.neurons().iter().map(neuron_to_wire).collect(),
+        links: g.links().iter().map(link_to_wire).collect(),
+    }
+}
+
+/// One neuron's wire form.
+pub(crate) fn neuron_to_wire(n: &genome::Neuron) -> v1::Neuron {
+    use genome::{Activation as A, InputName as I, NeuronKind as K};
+    v1::Neuron {
+        id: n.id,
+        kind: match n.kind {
+            K::Bias => v1::NeuronKind::Bias,
+            K::Input => v1::NeuronKind::Input,
+            K::Output => v1::NeuronKind::Output,
+            K::Hidden => v1::NeuronKind::Hidden,
+        } as i32,
+        activation: match n.activation {
+            None => v1::Activation::Unspecified,
+            Some(A::BipolarSigmoid) => v1::Activation::BipolarSigmoid,
+            Some(A::Gaussian) => v1::Activation::Gaussian,
+            Some(A::Abs) => v1::Activation::Abs,
+            Some(A::Sine) => v1::Activation::Sine,
+        } as i32,
+        input: match n.input {
+            None => v1::InputName::Unspecified,
+            Some(I::X1) => v1::InputName::X1,
+            Some(I::Y1) => v1::InputName::Y1,
+            Some(I::X2) => v1::InputName::X2,
+            Some(I::Y2) => v1::InputName::Y2,
+            Some(I::Z) => v1::InputName::Z,
+            Some(I::S) => v1::InputName::S,
+        } as i32,
+    }
+}
+
+/// One link's wire form.
+pub(crate) fn link_to_wire(l: &genome::Link) -> v1::Link {
+    v1::Link {
+        innovation: l.innovation,
+        source: l.source,
+        target: l.target,
+        weight: l.weight,
+        enabled: l.enabled,
     }
 }
 

@@ -74,9 +74,30 @@ pub struct Assign {
     pub genomes: Vec<Bytes>,
 }
 
-/// A genome's wire bytes, as [`Assign::genomes`] holds them.
+/// A wire genome's bytes, as [`Assign::genomes`] holds them.
 pub fn encode_genome(genome: &v1::Genome) -> Bytes {
     Bytes::from(genome.encode_to_vec())
+}
+
+/// A core genome's wire bytes, written straight from the genome: the
+/// bytes of `encode_genome(&genome_to_wire(g))` (tested), without building
+/// the intermediate message's vectors. Each neuron and link is converted
+/// by the same functions as [`crate::genome_to_wire`] and encoded by prost,
+/// one element at a time, as prost encodes a repeated message field.
+pub fn encode_core_genome(g: &common::genome::Genome) -> Bytes {
+    use prost::encoding::message;
+    let neurons = || g.neurons().iter().map(crate::convert::neuron_to_wire);
+    let links = || g.links().iter().map(crate::convert::link_to_wire);
+    let len = neurons().map(|n| message::encoded_len(1, &n)).sum::<usize>()
+        + links().map(|l| message::encoded_len(2, &l)).sum::<usize>();
+    let mut buf = Vec::with_capacity(len);
+    for n in neurons() {
+        message::encode(1, &n, &mut buf);
+    }
+    for l in links() {
+        message::encode(2, &l, &mut buf);
+    }
+    Bytes::from(buf)
 }
 
 impl From<v1::MasterMessage> for MasterMessage {

@@ -209,3 +209,19 @@ fn the_masters_pre_encoded_messages_are_the_contracts_bytes() {
         );
     }
 }
+
+#[test]
+fn genomes_encoded_straight_from_the_core_are_the_wire_messages_bytes() {
+    for &d in Domain::ALL {
+        for &m in Method::ALL {
+            for (seed, hidden) in [(1, 0), (2, 3), (3, 9)] {
+                let g = sample_genome(d, m, seed, hidden);
+                assert_eq!(
+                    proto::encoded::encode_core_genome(&g).as_ref(),
+                    genome_to_wire(&g).encode_to_vec().as_slice(),
+                    "{d:?} {m:?} seed {seed}"
+                );
+            }
+        }
+    }
+}

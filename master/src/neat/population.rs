@@ -514,10 +514,47 @@ struct Parents<'a> {
     individuals: &'a [Individual],
     index: &'a HashMap<u64, usize>,
     species: &'a [Species],
+    /// Each species' selectable members, species in table order.
+    wheels: Vec<Wheel>,
     /// Every species' selectable members, species in table order.
-    pool: Vec<u64>,
+    pool: Wheel,
     cfg: &'a NeatConfig,
     mm: Option<ModuleMutation>,
+}
+
+/// A roulette wheel over fixed ids: each id's running fitness sum, summed
+/// left to right from 0 as the linear scan of `docs/spec/neat.md` sums
+/// them. Fitness does not change during reproduction, so the sums are made
+/// once per generation instead of once per draw (a spin was a scan over
+/// the population with a map lookup per member: 13% of the master's CPU).
+struct Wheel {
+    ids: Vec<u64>,
+    sums: Vec<f64>,
+}
+
+impl Wheel {
+    fn new(ids: Vec<u64>, fitness: impl Fn(u64) -> f64) -> Wheel {
+        let mut total = 0.0;
+        let sums = ids
+            .iter()
+            .map(|&m| {
+                total += fitness(m);
+                total
+            })
+            .collect();
+        Wheel { ids, sums }
+    }
+
+    /// One uniform draw `u`: the first id whose running sum reaches
+    /// `u x total`, as the scan picks it. Fitness is positive, so the sums
+    /// never decrease and a binary search finds the same id; the total is
+    /// the last running sum, bit for bit the scan's left-to-right total.
+    fn spin(&self, rng: &mut RunRng) -> u64 {
+        let total = self.sums.last().copied().unwrap_or(0.0);
+        let t = rng.uniform() * total;
+        let i = self.sums.partition_point(|&c| c < t);
+        self.ids[i.min(self.ids.len() - 1)]
+    }
 }
 
 impl<'a> Parents<'a> {
@@ -531,15 +568,25 @@ impl<'a> Parents<'a> {
             individuals: &p.individuals,
             index,
             species: &p.species,
-            pool: Vec::new(),
+            wheels: Vec::new(),
+            pool: Wheel::new(Vec::new(), |_| 0.0),
             cfg,
             mm,
         };
-        parents.pool = p
+        let fitness = |m: u64| p.individuals[index[&m]].fitness();
+        parents.wheels = p
             .species
             .iter()
-            .flat_map(|s| s.members[..parents.selectable(s)].iter().copied())
+            .map(|s| Wheel::new(s.members[..parents.selectable(s)].to_vec(), fitness))
             .collect();
+        parents.pool = Wheel::new(
+            parents
+                .wheels
+                .iter()
+                .flat_map(|w| w.ids.iter().copied())
+                .collect(),
+            fitness,
+        );
         parents
     }
 
@@ -553,26 +600,14 @@ impl<'a> Parents<'a> {
         round_half_even(s.members.len() as f64 * self.cfg.selection).max(1)
     }
 
-    /// Fitness-proportionate choice among `ids` (one uniform draw).
-    fn roulette(&self, rng: &mut RunRng, ids: &[u64]) -> u64 {
-        let total: f64 = ids.iter().map(|&m| self.individual(m).fitness()).sum();
-        let t = rng.uniform() * total;
-        let mut cum = 0.0;
-        for &m in ids {
-            cum += self.individual(m).fitness();
-            if t <= cum {
-                return m;
-            }
-        }
-        ids[ids.len() - 1]
+    /// Fitness-proportionate choice among species `k`'s selectable members.
+    fn species_roulette(&self, rng: &mut RunRng, k: usize) -> u64 {
+        self.wheels[k].spin(rng)
     }
 
-    fn species_roulette(&self, rng: &mut RunRng, s: &Species) -> u64 {
-        self.roulette(rng, &s.members[..self.selectable(s)])
-    }
-
+    /// Fitness-proportionate choice among every species' selectable members.
     fn population_roulette(&self, rng: &mut RunRng) -> u64 {
-        self.roulette(rng, &self.pool)
+        self.pool.spin(rng)
     }
 
     /// A second parent: drawn again while it is the first, up to
@@ -636,10 +671,10 @@ impl<'a> Parents<'a> {
         rng: &mut RunRng,
         births: &mut Births,
     ) -> Result<(), ReproductionError> {
-        for s in self.species {
+        for (k, s) in self.species.iter().enumerate() {
             let (_, asexual, _) = offspring_counts(s.target, s.members.len(), self.cfg);
             for _ in 0..asexual {
-                let parent = self.species_roulette(rng, s);
+                let parent = self.species_roulette(rng, k);
                 self.mutant(rng, births, parent)?;
             }
         }
@@ -655,14 +690,14 @@ impl<'a> Parents<'a> {
         rng: &mut RunRng,
         births: &mut Births,
     ) -> Result<(), ReproductionError> {
-        for s in self.species {
+        for (k, s) in self.species.iter().enumerate() {
             let (_, _, sexual) = offspring_counts(s.target, s.members.len(), self.cfg);
             for _ in 0..sexual {
                 let (p1, p2) = if rng.uniform() < self.cfg.interspecies {
                     let p1 = if s.members.len() == 1 {
                         s.members[0]
                     } else {
-                        self.species_roulette(rng, s)
+                        self.species_roulette(rng, k)
                     };
                     (
                         p1,
@@ -673,10 +708,10 @@ impl<'a> Parents<'a> {
                         1 => (s.members[0], s.members[0]),
                         2 => (s.members[0], s.members[1]),
                         _ => {
-                            let p1 = self.species_roulette(rng, s);
+                            let p1 = self.species_roulette(rng, k);
                             (
                                 p1,
-                                self.second(rng, p1, |rng| self.species_roulette(rng, s)),
+                                self.second(rng, p1, |rng| self.species_roulette(rng, k)),
                             )
                         }
                     }
