@@ -64,8 +64,12 @@ pub struct MasterBench {
     pub master_rss_mib: f64,
     /// Its peak resident memory, MiB.
     pub master_peak_rss_mib: f64,
-    /// Share of the simulated slots' time spent evaluating (eval_ms > 0).
+    /// Share of the simulated slots' time spent evaluating, that is not
+    /// waiting for work (eval_ms > 0).
     pub slot_utilisation: Option<f64>,
+    /// Evaluations x eval_ms over slot time: below `slot_utilisation` when
+    /// the simulation's timers fire late (a busy machine), not the master.
+    pub nominal_utilisation: Option<f64>,
     /// Lease round trip (issue to result, as the master saw it), p50 and p99, ms.
     pub lease_rtt_ms: Option<(f64, f64)>,
     /// Seconds from starting a master on the killed one's database to the
@@ -501,6 +505,8 @@ pub async fn run(exe: &Path, o: &BenchOptions) -> anyhow::Result<MasterBench> {
         master_rss_mib: rss,
         master_peak_rss_mib: peak,
         slot_utilisation: (o.eval_ms > 0.0).then(|| (b1 - b0) as f64 / 1e9 / slot_seconds),
+        nominal_utilisation: (o.eval_ms > 0.0)
+            .then(|| evaluations as f64 * o.eval_ms / 1e3 / slot_seconds),
         lease_rtt_ms: rtt,
         restart_to_first_lease_seconds: restart,
         dual_task_evaluation_micros: eval_micros,

@@ -88,7 +88,9 @@ pub fn encode_core_genome(g: &common::genome::Genome) -> Bytes {
     use prost::encoding::message;
     let neurons = || g.neurons().iter().map(crate::convert::neuron_to_wire);
     let links = || g.links().iter().map(crate::convert::link_to_wire);
-    let len = neurons().map(|n| message::encoded_len(1, &n)).sum::<usize>()
+    let len = neurons()
+        .map(|n| message::encoded_len(1, &n))
+        .sum::<usize>()
         + links().map(|l| message::encoded_len(2, &l)).sum::<usize>();
     let mut buf = Vec::with_capacity(len);
     for n in neurons() {

@@ -57,8 +57,13 @@ pub(super) async fn bench_master(a: BenchMasterArgs) -> anyhow::Result<()> {
         b.master_rss_mib,
         b.master_peak_rss_mib
     )?;
-    if let Some(u) = b.slot_utilisation {
-        outln!("slot utilisation            {:>12.1} %", u * 100.0)?;
+    if let (Some(u), Some(n)) = (b.slot_utilisation, b.nominal_utilisation) {
+        outln!(
+            "slot utilisation            {:>12.1} % of slot time with work ({:.1} % at the nominal {} ms each)",
+            u * 100.0,
+            n * 100.0,
+            b.eval_ms
+        )?;
     }
     if let Some((p50, p99)) = b.lease_rtt_ms {
         outln!("lease round trip            {p50:>12.1} ms p50, {p99:.1} ms p99")?;

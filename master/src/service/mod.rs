@@ -2,13 +2,14 @@
 //! the server that serves Control, Work, health and reflection on one port.
 //!
 //! [`Master`] ties the [`Store`] (what survives a restart) to the
-//! [`Scheduler`] (what is in flight). Completed generations are applied on a
-//! blocking thread per run, in parallel: the run reproduces, serialises its
-//! step (results, summary, champion, and every few generations a snapshot)
-//! and encodes its next genomes; the one [`Writer`] commits the step, shared
-//! with other runs' steps, before the next generation is scheduled. At
-//! start every unfinished run is rebuilt from its snapshot and the results
-//! logged since, in parallel across runs.
+//! [`Scheduler`] (what is in flight). Completed generations are applied by
+//! a pool of apply threads, one per core, runs in parallel: the run
+//! reproduces, serialises its step (results, summary, champion, and every
+//! few generations a snapshot) and encodes its next genomes; the one
+//! [`Writer`] commits the step, shared with other runs' steps, and only then
+//! schedules the run's next generation. At start every unfinished run is
+//! rebuilt from its snapshot and the results logged since, in parallel
+//! across runs.
 
 pub mod auth;
 pub mod control;
@@ -88,8 +89,20 @@ pub struct Master {
     /// Per-generation summaries for WatchRun.
     pub events: broadcast::Sender<v1::GenerationSummary>,
     writer: Writer,
+    applier: std::sync::mpsc::Sender<u64>,
     snapshots: SnapshotPolicy,
     draining: AtomicBool,
+}
+
+/// A step applied in memory, waiting for its transaction.
+struct Applied {
+    run: Run,
+    /// The next generation's wire genomes (None: the run is done).
+    genomes: Option<Vec<prost::bytes::Bytes>>,
+    record: Option<crate::run::GenerationRecord>,
+    state: RunState,
+    evaluations: u64,
+    snapshotted: Option<u32>,
 }
 
 /// How to serve.
@@ -143,8 +156,10 @@ impl Master {
         let store = Arc::new(Store::open(&opts.db)?);
         let fingerprint = common::fingerprint::fingerprint();
         let (events, _) = broadcast::channel(4096);
+        let (applier, applications) = std::sync::mpsc::channel();
         let master = Arc::new(Master {
             writer: Writer::start(Arc::clone(&store)).map_err(ServeError::Writer)?,
+            applier,
             store,
             sched: Mutex::new(Scheduler::new(opts.scheduler.clone())),
             meta: Mutex::new(HashMap::new()),
@@ -157,6 +172,7 @@ impl Master {
             },
             draining: AtomicBool::new(false),
         });
+        master.start_appliers(applications)?;
         let rows: Vec<_> = master
             .store
             .runs(None)?
@@ -249,13 +265,46 @@ impl Master {
         self.sched.lock().expect("scheduler lock").pump(now());
     }
 
-    /// Applies a completed generation of `run_id` on a blocking thread.
+    /// Applies a completed generation of `run_id` on one of the apply threads.
     pub fn advance(self: &Arc<Self>, run_id: u64) {
-        let master = Arc::clone(self);
-        tokio::task::spawn_blocking(move || master.apply_generation(run_id));
+        let _ = self.applier.send(run_id);
     }
 
-    fn apply_generation(&self, run_id: u64) {
+    /// One apply thread per core: completed generations of different runs
+    /// are applied in parallel, and never more at once than there are cores
+    /// (each holds its run's populations and encodings while it works).
+    /// The threads hold the master weakly and end with it.
+    fn start_appliers(
+        self: &Arc<Self>,
+        applications: std::sync::mpsc::Receiver<u64>,
+    ) -> Result<(), ServeError> {
+        let applications = Arc::new(Mutex::new(applications));
+        let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+        for k in 0..threads {
+            let (master, applications) = (Arc::downgrade(self), Arc::clone(&applications));
+            std::thread::Builder::new()
+                .name(format!("mbh-apply-{k}"))
+                .spawn(move || {
+                    loop {
+                        let next = applications.lock().expect("apply queue").recv();
+                        let (Ok(run_id), Some(master)) = (next, master.upgrade()) else {
+                            return;
+                        };
+                        let applied =
+                            std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                                master.apply_generation(run_id)
+                            }));
+                        if applied.is_err() {
+                            tracing::error!(run = run_id, "applying a generation panicked");
+                        }
+                    }
+                })
+                .map_err(ServeError::Writer)?;
+        }
+        Ok(())
+    }
+
+    fn apply_generation(self: &Arc<Self>, run_id: u64) {
         let taken = self
             .sched
             .lock()
@@ -314,10 +363,37 @@ impl Master {
         // The next generation's wire genomes, encoded here rather than
         // under the scheduler's lock.
         let genomes = (!done).then(|| Scheduler::wire_pending(&run));
-        if let Err(e) = self.writer.commit(write) {
+        let applied = Applied {
+            run,
+            genomes,
+            record,
+            state,
+            evaluations,
+            snapshotted,
+        };
+        let master = Arc::clone(self);
+        self.writer.submit(
+            write,
+            Box::new(move |stored| master.stored(run_id, stored, applied)),
+        );
+    }
+
+    /// A step's transaction ended: schedule the run's next generation and
+    /// publish the summary, or, if it was not stored, rebuild the run from
+    /// the database and pause it. Runs on the writer thread.
+    fn stored(&self, run_id: u64, stored: Result<(), String>, applied: Applied) {
+        if let Err(e) = stored {
             self.reload_paused(run_id, format!("database write failed: {e}"));
             return;
         }
+        let Applied {
+            run,
+            genomes,
+            record,
+            state,
+            evaluations,
+            snapshotted,
+        } = applied;
         if let Some(m) = self.meta.lock().expect("meta lock").get_mut(&run_id) {
             m.evaluations = evaluations;
             if let Some(k) = snapshotted {
@@ -340,7 +416,7 @@ impl Master {
             // Generation 0 (initialisation) has no summary.
             return;
         };
-        if done {
+        if state == RunState::Done {
             tracing::info!(
                 run = run_id,
                 generation = record.stats.generation,

@@ -1,12 +1,13 @@
 //! The master's single SQLite writer: applied steps from every run, grouped
 //! into shared transactions (group commit).
 //!
-//! SQLite allows one writer at a time, so the runs' blocking threads do all
+//! SQLite allows one writer at a time, so the master's apply threads do all
 //! the CPU work (reproduction, serialising results, champions and
 //! snapshots) in parallel and hand the finished [`StepWrite`] to this
-//! thread, which waits on the commit for them. Whatever queued while one
-//! transaction was committing goes into the next, so under load many runs'
-//! generations share one commit, and with one run at a time nothing waits.
+//! thread with what to do once it is stored, and go on to the next run.
+//! Whatever queued while one transaction was committing goes into the
+//! next, so under load many runs' generations share one commit, and with
+//! one run at a time nothing waits.
 
 use std::sync::Arc;
 use std::sync::mpsc;
@@ -16,9 +17,12 @@ use crate::store::{StepWrite, Store};
 /// Most steps in one transaction (a bound on its size, not a wait).
 pub const MAX_GROUP: usize = 256;
 
+/// What to do once a step's transaction has ended (Err: SQLite's message).
+pub type Then = Box<dyn FnOnce(Result<(), String>) + Send>;
+
 struct Job {
     write: StepWrite,
-    done: mpsc::SyncSender<Result<(), String>>,
+    then: Then,
 }
 
 /// A handle to the writer thread; the thread ends when the last handle drops.
@@ -45,21 +49,18 @@ impl Writer {
                     let result = store.write_steps(&writes).map_err(|e| e.to_string());
                     metrics::histogram!("mbh_commit_steps").record(group.len() as f64);
                     for j in group {
-                        let _ = j.done.send(result.clone());
+                        (j.then)(result.clone());
                     }
                 }
             })?;
         Ok(Writer { jobs })
     }
 
-    /// Stores one step, waiting until its transaction has committed
-    /// (Err: the transaction failed, with SQLite's message).
-    pub fn commit(&self, write: StepWrite) -> Result<(), String> {
-        let (done, wait) = mpsc::sync_channel(1);
-        self.jobs
-            .send(Job { write, done })
-            .map_err(|_| "the database writer has stopped".to_string())?;
-        wait.recv()
-            .unwrap_or_else(|_| Err("the database writer has stopped".into()))
+    /// Queues one step; `then` runs on the writer thread once its
+    /// transaction has committed or failed, in submission order.
+    pub fn submit(&self, write: StepWrite, then: Then) {
+        if let Err(mpsc::SendError(job)) = self.jobs.send(Job { write, then }) {
+            (job.then)(Err("the database writer has stopped".into()));
+        }
     }
 }
