@@ -467,6 +467,8 @@ pub async fn run(exe: &Path, o: &BenchOptions) -> anyhow::Result<MasterBench> {
         let _ = scratch.child.wait();
         let started = Instant::now();
         scratch.child = serve(exe, &scratch.dir, port, &metrics, "master-restart.log")?;
+        // It listens once every run is rebuilt; sessions connect then.
+        control(&addr, Duration::from_secs(600)).await?;
         let tally = Arc::new(Tally::default());
         let sessions = start_sessions(&tally, started);
         let end = started + Duration::from_secs(600);
