@@ -186,6 +186,17 @@ pub struct SnapshotWrite {
     pub data: Vec<u8>,
 }
 
+impl SnapshotWrite {
+    /// A snapshot of `run` as it is now.
+    pub fn of(run: &crate::run::Run) -> SnapshotWrite {
+        SnapshotWrite {
+            generation: run.generation(),
+            step: run.step(),
+            data: run.checkpoint_bytes(),
+        }
+    }
+}
+
 const SCHEMA: &str = "
 CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 CREATE TABLE experiments (

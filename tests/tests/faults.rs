@@ -65,6 +65,35 @@ fn wait_done(db: &Path, timeout: Duration) {
     wait_until(timeout, "the run to finish", || done(db));
 }
 
+/// Starts a master whose write hook `hook` holds each `what` transaction
+/// open for 3 s after its rows are written, and SIGKILLs it 0.5 s into
+/// the first one.
+fn kill_inside_a_write(
+    dir: &TempDir,
+    port: u16,
+    db: &Path,
+    extra: &[&str],
+    hook: &str,
+    what: &str,
+) {
+    let log = dir.join(&format!("master-{what}-hook.log"));
+    let listen = format!("127.0.0.1:{port}");
+    let mut args = vec!["serve", "--listen", &listen, "--db", db.to_str().unwrap()];
+    args.extend_from_slice(extra);
+    let mut hooked = Proc::start_env("master", &args, &log, &[(hook, "3000")]);
+    let needle = format!("fault injection: {what} transaction open");
+    let end = Instant::now() + Duration::from_secs(120);
+    while !std::fs::read_to_string(&log)
+        .unwrap_or_default()
+        .contains(&needle)
+    {
+        assert!(Instant::now() < end, "no {what} write began");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(500));
+    hooked.kill();
+}
+
 #[test]
 fn twenty_four_worker_kills_change_nothing() {
     let dir = TempDir::new("faults-workers");
@@ -131,30 +160,15 @@ fn six_master_kills_one_inside_a_checkpoint_change_nothing() {
     // The sixth kill lands inside a generation's transaction: the hook holds
     // it open after the checkpoint row is written, before the commit.
     m.kill();
-    let log = dir.join("master-hook.log");
     let before = max_generation(&db);
-    let mut hooked = Proc::start_env(
-        "master",
-        &[
-            "serve",
-            "--listen",
-            &format!("127.0.0.1:{port}"),
-            "--db",
-            db.to_str().unwrap(),
-        ],
-        &log,
-        &[("MBH_FAULT_CHECKPOINT_DELAY_MS", "3000")],
+    kill_inside_a_write(
+        &dir,
+        port,
+        &db,
+        &[],
+        "MBH_FAULT_CHECKPOINT_DELAY_MS",
+        "checkpoint",
     );
-    let end = Instant::now() + Duration::from_secs(120);
-    while !std::fs::read_to_string(&log)
-        .unwrap_or_default()
-        .contains("fault injection: checkpoint transaction open")
-    {
-        assert!(Instant::now() < end, "no checkpoint write began");
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    std::thread::sleep(Duration::from_millis(500));
-    hooked.kill();
     kills += 1;
     assert_eq!(
         max_generation(&db),
@@ -217,32 +231,15 @@ fn master_kills_around_snapshots_change_nothing() {
     // Inside a snapshot's transaction: the hook holds it open after the
     // snapshot row is written, before the commit.
     m.kill();
-    let log = dir.join("master-hook.log");
     let (generation, snapshot) = (max_generation(&db), snapshot_generation(&db));
-    let mut hooked = Proc::start_env(
-        "master",
-        &[
-            "serve",
-            "--listen",
-            &format!("127.0.0.1:{port}"),
-            "--db",
-            db.to_str().unwrap(),
-            "--snapshot-generations",
-            EVERY,
-        ],
-        &log,
-        &[("MBH_FAULT_SNAPSHOT_DELAY_MS", "3000")],
+    kill_inside_a_write(
+        &dir,
+        port,
+        &db,
+        &flags,
+        "MBH_FAULT_SNAPSHOT_DELAY_MS",
+        "snapshot",
     );
-    let end = Instant::now() + Duration::from_secs(120);
-    while !std::fs::read_to_string(&log)
-        .unwrap_or_default()
-        .contains("fault injection: snapshot transaction open")
-    {
-        assert!(Instant::now() < end, "no snapshot write began");
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    std::thread::sleep(Duration::from_millis(500));
-    hooked.kill();
     assert_eq!(
         snapshot_generation(&db),
         snapshot,

@@ -345,11 +345,7 @@ impl Master {
         let snapshot = (done
             || run.step() - snapshot_step >= self.snapshots.generations
             || snapshot_at.elapsed() >= self.snapshots.interval)
-            .then(|| SnapshotWrite {
-                generation: run.generation(),
-                step: run.step(),
-                data: run.checkpoint_bytes(),
-            });
+            .then(|| SnapshotWrite::of(&run));
         let snapshotted = snapshot.as_ref().map(|s| s.step);
         let write = StepWrite {
             run_id,
@@ -465,16 +461,7 @@ impl Master {
                 .into_iter()
                 .filter_map(|id| {
                     let run = s.run(id)?.run.as_ref()?;
-                    (meta.get(&id)?.snapshot.0 < run.step()).then(|| {
-                        (
-                            id,
-                            SnapshotWrite {
-                                generation: run.generation(),
-                                step: run.step(),
-                                data: run.checkpoint_bytes(),
-                            },
-                        )
-                    })
+                    (meta.get(&id)?.snapshot.0 < run.step()).then(|| (id, SnapshotWrite::of(run)))
                 })
                 .collect()
         };
