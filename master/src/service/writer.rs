@@ -25,16 +25,31 @@ struct Job {
     then: Then,
 }
 
-/// A handle to the writer thread; the thread ends when the last handle drops.
+/// A handle to the writer thread. Dropping it lets the thread finish what
+/// is queued and waits for it, so the thread's handle on the store (and
+/// with it the SQLite connection, whose close folds the WAL into the
+/// database file) is gone before the master's own.
 pub struct Writer {
-    jobs: mpsc::Sender<Job>,
+    jobs: Option<mpsc::Sender<Job>>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Drop for Writer {
+    fn drop(&mut self) {
+        self.jobs.take();
+        if let Some(t) = self.thread.take()
+            && t.thread().id() != std::thread::current().id()
+        {
+            let _ = t.join();
+        }
+    }
 }
 
 impl Writer {
     /// Starts the writer thread over `store`.
     pub fn start(store: Arc<Store>) -> std::io::Result<Writer> {
         let (jobs, rx) = mpsc::channel::<Job>();
-        std::thread::Builder::new()
+        let thread = std::thread::Builder::new()
             .name("mbh-writer".into())
             .spawn(move || {
                 while let Ok(first) = rx.recv() {
@@ -53,13 +68,20 @@ impl Writer {
                     }
                 }
             })?;
-        Ok(Writer { jobs })
+        Ok(Writer {
+            jobs: Some(jobs),
+            thread: Some(thread),
+        })
     }
 
     /// Queues one step; `then` runs on the writer thread once its
     /// transaction has committed or failed, in submission order.
     pub fn submit(&self, write: StepWrite, then: Then) {
-        if let Err(mpsc::SendError(job)) = self.jobs.send(Job { write, then }) {
+        let job = Job { write, then };
+        let Some(jobs) = &self.jobs else {
+            return (job.then)(Err("the database writer has stopped".into()));
+        };
+        if let Err(mpsc::SendError(job)) = jobs.send(job) {
             (job.then)(Err("the database writer has stopped".into()));
         }
     }
