@@ -440,14 +440,7 @@ impl Store {
             match &w.snapshot {
                 Some(snap) => {
                     snapshots = true;
-                    tx.prepare_cached(
-                        "INSERT OR REPLACE INTO checkpoints (run_id, generation, data) VALUES (?1, ?2, ?3)",
-                    )
-                    .and_then(|mut st| st.execute(params![run, snap.generation, snap.data]))
-                    .map_err(self.err())?;
-                    tx.prepare_cached("DELETE FROM results WHERE run_id = ?1 AND step < ?2")
-                        .and_then(|mut st| st.execute(params![run, snap.step]))
-                        .map_err(self.err())?;
+                    put_snapshot(&tx, w.run_id, snap).map_err(self.err())?;
                 }
                 None => {
                     tx.prepare_cached(
@@ -497,14 +490,7 @@ impl Store {
         let mut conn = self.conn.lock().expect("store lock");
         let tx = conn.transaction().map_err(self.err())?;
         for (run, snap) in snapshots {
-            tx.prepare_cached(
-                "INSERT OR REPLACE INTO checkpoints (run_id, generation, data) VALUES (?1, ?2, ?3)",
-            )
-            .and_then(|mut st| st.execute(params![*run as i64, snap.generation, snap.data]))
-            .map_err(self.err())?;
-            tx.prepare_cached("DELETE FROM results WHERE run_id = ?1 AND step < ?2")
-                .and_then(|mut st| st.execute(params![*run as i64, snap.step]))
-                .map_err(self.err())?;
+            put_snapshot(&tx, *run, snap).map_err(self.err())?;
         }
         tx.commit().map_err(self.err())
     }
@@ -773,6 +759,22 @@ impl Store {
             .run_to_completion(256, std::time::Duration::from_millis(5), None)
             .map_err(err)
     }
+}
+
+/// Stores a run's snapshot and deletes the results it makes unnecessary
+/// (the steps before it), inside the caller's transaction.
+fn put_snapshot(
+    tx: &rusqlite::Transaction<'_>,
+    run: u64,
+    snap: &SnapshotWrite,
+) -> rusqlite::Result<()> {
+    tx.prepare_cached(
+        "INSERT OR REPLACE INTO checkpoints (run_id, generation, data) VALUES (?1, ?2, ?3)",
+    )?
+    .execute(params![run as i64, snap.generation, snap.data])?;
+    tx.prepare_cached("DELETE FROM results WHERE run_id = ?1 AND step < ?2")?
+        .execute(params![run as i64, snap.step])?;
+    Ok(())
 }
 
 const GENERATION_COLUMNS: &str = "SELECT generation, champion_fitness, best_fitness, mean_fitness,
