@@ -23,7 +23,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .compile_fds(fds)?;
     // The master's side of Work, generated again over proto::encoded's
     // messages: the same service, route and bytes on the wire, but Assign
-    // carries genomes the master encoded once (see src/encoded.rs).
+    // carries genomes the master encoded once (see src/encoded.rs). The
+    // client over them reads a genome as its bytes, uncopied (`master
+    // bench-master`'s instant-answer client, which only hashes them).
     let encoded = out.join("encoded");
     std::fs::create_dir_all(&encoded)?;
     let session = tonic_build::manual::Method::builder()
@@ -41,7 +43,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .method(session)
         .build();
     tonic_build::manual::Builder::new()
-        .build_client(false)
+        .build_client(true)
         .build_server(true)
         .out_dir(&encoded)
         .compile(&[work]);

@@ -2,7 +2,9 @@
 # The master's CPU per evaluation with real workers: `master serve` plus two
 # `worker connect --slots 1` on a dual-task experiment at the paper's
 # population (4 methods x 2 runs x 40 generations); the master process's
-# utime+stime from /proc divided by the evaluations stored.
+# utime+stime from /proc divided by the evaluations stored. It also prints
+# a SHA-256 of every stored generation row (fitness values as IEEE bits), so
+# two builds compared side by side are seen to evolve identical histories.
 #
 #   scripts/master-cpu.sh [repeats]     (about 30 s per repeat on 2 cores)
 #   MBH_BIN_DIR=/path/to/other/build scripts/master-cpu.sh   (to compare builds)
@@ -40,6 +42,19 @@ for r in $(seq "$REPEATS"); do
   t1=$(date +%s.%N); c1=$(cpu $mpid)
   evals=$(python3 -c 'import sqlite3,sys; c=sqlite3.connect(sys.argv[1]); print(c.execute("select sum(evaluations) from runs").fetchone()[0] or 0)' "$db")
   kill $(jobs -p) 2>/dev/null || true; wait 2>/dev/null || true
+  python3 - "$db" <<'PY'
+import hashlib, sqlite3, struct, sys
+c = sqlite3.connect(sys.argv[1])
+h = hashlib.sha256()
+rows = c.execute(
+    "select r.domain, r.method, r.replicate, g.* from generations g join runs r on r.id = g.run_id"
+    " order by r.domain, r.method, r.replicate, g.generation")
+for row in rows:
+    for v in row:
+        h.update(struct.pack("<d", v).hex().encode() if isinstance(v, float) else str(v).encode())
+        h.update(b"|")
+print("history", h.hexdigest()[:16])
+PY
   python3 - "$evals" "$t0" "$t1" "$c0" "$c1" <<'PY'
 import sys
 e, t0, t1, c0, c1 = map(float, sys.argv[1:])

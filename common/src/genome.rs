@@ -438,10 +438,12 @@ impl Genome {
 
     fn check_structure(&self, limits: &GenomeLimits) -> Result<(), GenomeError> {
         limits.check(self.neurons.len(), self.links.len())?;
-        let mut kinds: HashMap<u32, NeuronKind> =
-            HashMap::with_capacity_and_hasher(self.neurons.len(), Default::default());
-        for n in &self.neurons {
-            if kinds.insert(n.id, n.kind).is_some() {
+        // `new` sorted the neurons by id, so a duplicate id is next to its
+        // first occurrence (found at the same neuron as a hash set would find
+        // it) and a link's ends are found by binary search, with no table
+        // built: this check runs for every genome reproduction makes.
+        for (k, n) in self.neurons.iter().enumerate() {
+            if k > 0 && self.neurons[k - 1].id == n.id {
                 return Err(GenomeError::DuplicateNeuron { id: n.id });
             }
             let bad = |problem: &str| {
@@ -503,14 +505,20 @@ impl Genome {
                 }
             }
             previous = Some(l.innovation);
-            if !kinds.contains_key(&l.source) {
+            let kind = |id: u32| {
+                self.neurons
+                    .binary_search_by_key(&id, |n| n.id)
+                    .ok()
+                    .map(|k| self.neurons[k].kind)
+            };
+            if kind(l.source).is_none() {
                 return Err(GenomeError::UnknownNeuron {
                     innovation: l.innovation,
                     end: "source",
                     id: l.source,
                 });
             }
-            match kinds.get(&l.target) {
+            match kind(l.target) {
                 None => {
                     return Err(GenomeError::UnknownNeuron {
                         innovation: l.innovation,
@@ -540,15 +548,19 @@ impl Genome {
                     weight: l.weight,
                 });
             }
-            if let Some(&first) = pairs.get(&(l.source, l.target)) {
-                return Err(GenomeError::DuplicateLink {
-                    innovation: l.innovation,
-                    first,
-                    from: l.source,
-                    to: l.target,
-                });
+            match pairs.entry((l.source, l.target)) {
+                std::collections::hash_map::Entry::Occupied(first) => {
+                    return Err(GenomeError::DuplicateLink {
+                        innovation: l.innovation,
+                        first: *first.get(),
+                        from: l.source,
+                        to: l.target,
+                    });
+                }
+                std::collections::hash_map::Entry::Vacant(slot) => {
+                    slot.insert(l.innovation);
+                }
             }
-            pairs.insert((l.source, l.target), l.innovation);
         }
         Ok(())
     }

@@ -16,7 +16,6 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
-use prost::Message;
 use proto::{PROTOCOL_VERSION, v1};
 use tokio_stream::StreamExt;
 use tokio_stream::wrappers::ReceiverStream;
@@ -114,10 +113,11 @@ fn fnv(bytes: &[u8]) -> u64 {
     })
 }
 
-/// A synthetic fitness in [1e-7, 1) from the genome's bytes.
-fn synthetic(g: &v1::Genome) -> v1::Evaluation {
+/// A synthetic fitness in [1e-7, 1) from the genome's wire bytes, as the
+/// master encoded them (read uncopied: the client costs the machine little).
+fn synthetic(genome: &[u8]) -> v1::Evaluation {
     v1::Evaluation {
-        fitness: 1e-7 + (fnv(&g.encode_to_vec()) % 1_000_000) as f64 / 1e6,
+        fitness: 1e-7 + (fnv(genome) % 1_000_000) as f64 / 1e6,
         per_env: vec![],
         brain_steps: vec![],
         collisions: 0,
@@ -157,7 +157,7 @@ async fn bench_session(
     tally: Arc<Tally>,
     epoch: Instant,
 ) -> anyhow::Result<()> {
-    let mut client = v1::work_client::WorkClient::connect(addr)
+    let mut client = proto::encoded::work_client::WorkClient::connect(addr)
         .await?
         .max_decoding_message_size(64 << 20);
     let (tx, rx) = tokio::sync::mpsc::channel::<v1::WorkerMessage>(1024);
@@ -223,7 +223,7 @@ async fn bench_session(
             m = inbound.next() => {
                 let Some(m) = m else { break Ok(()) };
                 let m = match m { Ok(m) => m, Err(e) => break Err(e.into()) };
-                let Some(v1::master_message::Body::Assign(a)) = m.body else { continue };
+                let Some(proto::encoded::Body::Assign(a)) = m.body else { continue };
                 let _ = tally.first_assign_nanos.compare_exchange(
                     0,
                     epoch.elapsed().as_nanos() as u64,
@@ -322,6 +322,15 @@ struct Scratch {
 
 impl Drop for Scratch {
     fn drop(&mut self) {
+        // SIGTERM first: the master drains (and a profiler wrapped around it,
+        // such as callgrind, writes its output); SIGKILL if it takes too long.
+        let _ = std::process::Command::new("kill")
+            .args(["-TERM", &self.child.id().to_string()])
+            .status();
+        let deadline = Instant::now() + Duration::from_secs(30);
+        while Instant::now() < deadline && matches!(self.child.try_wait(), Ok(None)) {
+            std::thread::sleep(Duration::from_millis(20));
+        }
         let _ = self.child.kill();
         let _ = self.child.wait();
         let _ = std::fs::remove_dir_all(&self.dir);

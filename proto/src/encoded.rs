@@ -79,25 +79,90 @@ pub fn encode_genome(genome: &v1::Genome) -> Bytes {
     Bytes::from(genome.encode_to_vec())
 }
 
-/// A core genome's wire bytes, written straight from the genome: the
-/// bytes of `encode_genome(&genome_to_wire(g))` (tested), without building
-/// the intermediate message's vectors. Each neuron and link is converted
-/// by the same functions as [`crate::genome_to_wire`] and encoded by prost,
-/// one element at a time, as prost encodes a repeated message field.
-pub fn encode_core_genome(g: &common::genome::Genome) -> Bytes {
-    use prost::encoding::message;
-    let neurons = || g.neurons().iter().map(crate::convert::neuron_to_wire);
-    let links = || g.links().iter().map(crate::convert::link_to_wire);
-    let len = neurons()
-        .map(|n| message::encoded_len(1, &n))
-        .sum::<usize>()
-        + links().map(|l| message::encoded_len(2, &l)).sum::<usize>();
-    let mut buf = Vec::with_capacity(len);
-    for n in neurons() {
-        message::encode(1, &n, &mut buf);
+/// Largest encoded `Neuron` body: four keys, a 5-byte id, three one-byte enums.
+const NEURON_MAX: usize = 4 + 5 + 3;
+/// Largest encoded `Link` body: five keys, a 10-byte innovation, two 5-byte
+/// ids, 8 weight bytes and the enabled flag.
+const LINK_MAX: usize = 5 + 10 + 5 + 5 + 8 + 1;
+// Both fit a one-byte length prefix, which the encoder below relies on.
+const _: () = assert!(NEURON_MAX < 128 && LINK_MAX < 128);
+
+/// Appends `v` as a protobuf varint.
+#[inline]
+fn put_varint(buf: &mut Vec<u8>, mut v: u64) {
+    while v >= 0x80 {
+        buf.push((v as u8) | 0x80);
+        v >>= 7;
     }
-    for l in links() {
-        message::encode(2, &l, &mut buf);
+    buf.push(v as u8);
+}
+
+/// Appends field `key` (tag and wire type) of an embedded message whose body
+/// `body` writes, with its one-byte length.
+#[inline]
+fn put_embedded(buf: &mut Vec<u8>, key: u8, body: impl FnOnce(&mut Vec<u8>)) {
+    buf.push(key);
+    let at = buf.len();
+    buf.push(0);
+    body(buf);
+    buf[at] = (buf.len() - at - 1) as u8;
+}
+
+/// A core genome's wire bytes, written straight from the genome: the bytes
+/// of `encode_genome(&genome_to_wire(g))`, that is prost's encoding of
+/// `common.proto`'s `Genome` (tested on every domain and method and on edge
+/// values in `tests/wire.rs`).
+///
+/// Written by hand because this is the master's hottest loop after
+/// reproduction (once per genome per generation): prost sizes each nested
+/// message twice (once for the genome's length, once for the element's
+/// prefix) before writing it, while every `Neuron` and `Link` here is at most
+/// [`LINK_MAX`] bytes, so its length prefix is one byte, patched after the
+/// body. proto3 rules as prost applies them: a field equal to its default
+/// (0, false, a weight `== 0.0`, so also -0.0) is not written; enums are
+/// non-negative varints; `weight` is a little-endian double (wire type 1).
+pub fn encode_core_genome(g: &common::genome::Genome) -> Bytes {
+    // Keys: (field << 3) | wire type; 0 varint, 1 64-bit, 2 length-delimited.
+    const GENOME_NEURONS: u8 = (1 << 3) | 2;
+    const GENOME_LINKS: u8 = (2 << 3) | 2;
+    let mut buf =
+        Vec::with_capacity(g.neurons().len() * (2 + NEURON_MAX) + g.links().len() * (2 + LINK_MAX));
+    for n in g.neurons() {
+        let w = crate::convert::neuron_to_wire(n);
+        put_embedded(&mut buf, GENOME_NEURONS, |b| {
+            for (key, v) in [
+                (1 << 3, w.id as u64),
+                (2 << 3, w.kind as u64),
+                (3 << 3, w.activation as u64),
+                (4 << 3, w.input as u64),
+            ] {
+                if v != 0 {
+                    b.push(key);
+                    put_varint(b, v);
+                }
+            }
+        });
+    }
+    for l in g.links() {
+        put_embedded(&mut buf, GENOME_LINKS, |b| {
+            for (key, v) in [
+                (1 << 3, l.innovation),
+                (2 << 3, l.source as u64),
+                (3 << 3, l.target as u64),
+            ] {
+                if v != 0 {
+                    b.push(key);
+                    put_varint(b, v);
+                }
+            }
+            if l.weight != 0.0 {
+                b.push((4 << 3) | 1);
+                b.extend_from_slice(&l.weight.to_le_bytes());
+            }
+            if l.enabled {
+                b.extend_from_slice(&[5 << 3, 1]);
+            }
+        });
     }
     Bytes::from(buf)
 }

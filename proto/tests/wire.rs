@@ -225,3 +225,94 @@ fn genomes_encoded_straight_from_the_core_are_the_wire_messages_bytes() {
         }
     }
 }
+
+#[test]
+fn the_hand_written_genome_encoder_agrees_with_prost_on_edge_values() {
+    use common::genome::{Activation, Genome, InputName, Link, Neuron, NeuronKind};
+    // Ids and innovations at 0, at each varint length boundary and at the
+    // type's maximum; weights that proto3 skips (0.0, -0.0) and that need all
+    // 8 bytes; enabled and disabled links; every activation.
+    let ids = [
+        0u32,
+        1,
+        127,
+        128,
+        16_383,
+        16_384,
+        2_097_152,
+        u32::MAX - 1,
+        u32::MAX,
+    ];
+    let acts = [
+        Activation::BipolarSigmoid,
+        Activation::Gaussian,
+        Activation::Abs,
+        Activation::Sine,
+    ];
+    let mut neurons = vec![
+        Neuron {
+            id: ids[0],
+            kind: NeuronKind::Bias,
+            activation: None,
+            input: None,
+        },
+        Neuron {
+            id: ids[1],
+            kind: NeuronKind::Input,
+            activation: None,
+            input: Some(InputName::X1),
+        },
+        Neuron {
+            id: ids[2],
+            kind: NeuronKind::Input,
+            activation: None,
+            input: Some(InputName::S),
+        },
+    ];
+    for (k, &id) in ids[3..].iter().enumerate() {
+        neurons.push(Neuron {
+            id,
+            kind: if k % 2 == 0 {
+                NeuronKind::Output
+            } else {
+                NeuronKind::Hidden
+            },
+            activation: Some(acts[k % acts.len()]),
+            input: None,
+        });
+    }
+    let weights = [
+        0.0,
+        -0.0,
+        1.5,
+        -1.5,
+        f64::MIN_POSITIVE,
+        5e-324,
+        -1e-300,
+        0.1,
+    ];
+    let innovations = [0u64, 1, 127, 128, 1 << 35, 1 << 56, 1 << 63, u64::MAX];
+    let mut links = Vec::new();
+    for (k, &innovation) in innovations.iter().enumerate() {
+        links.push(Link {
+            innovation,
+            source: ids[k / 6],
+            target: ids[3 + k % 6],
+            weight: weights[k],
+            enabled: k % 3 != 1,
+        });
+    }
+    for preference in [false, true] {
+        let g = Genome::new(
+            neurons.clone(),
+            links.clone(),
+            preference,
+            &GenomeLimits::default(),
+        )
+        .expect("a valid genome");
+        let ours = proto::encoded::encode_core_genome(&g);
+        assert_eq!(ours.as_ref(), genome_to_wire(&g).encode_to_vec().as_slice());
+        // And it reads back as the same wire message.
+        assert_eq!(proto::v1::Genome::decode(ours).unwrap(), genome_to_wire(&g));
+    }
+}

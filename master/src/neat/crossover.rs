@@ -88,16 +88,24 @@ pub fn crossover(
             .ok()
             .map(|k| g.neurons()[k])
     };
-    for l in &child {
-        for id in [l.source, l.target] {
-            if !neurons.iter().any(|n| n.id == id)
-                && let Some(n) = find(g1, id).or_else(|| find(g2, id))
-            {
-                neurons.push(n);
-            }
+    // Each endpoint once, in id order; parent 1's non-hidden neurons are in
+    // id order too (a genome's neurons are), so both lookups are binary
+    // searches. The order of `neurons` is Draft::finish's to fix (by id).
+    let mut ends: Vec<u32> = child.iter().flat_map(|l| [l.source, l.target]).collect();
+    ends.sort_unstable();
+    ends.dedup();
+    let fixed = neurons.len();
+    for id in ends {
+        if neurons[..fixed]
+            .binary_search_by_key(&id, |n| n.id)
+            .is_err()
+            && let Some(n) = find(g1, id).or_else(|| find(g2, id))
+        {
+            neurons.push(n);
         }
     }
-    child.sort_by_key(|l| l.innovation);
+    // Matched and unmatched genes were taken in ascending innovation order.
+    debug_assert!(child.is_sorted_by_key(|l| l.innovation));
     Draft {
         neurons,
         links: child,
