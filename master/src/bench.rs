@@ -71,6 +71,9 @@ pub struct MasterBench {
     pub nominal_utilisation: Option<f64>,
     /// Lease round trip (issue to result, as the master saw it), p50 and p99, ms.
     pub lease_rtt_ms: Option<(f64, f64)>,
+    /// Share of generations (since the master started) whose apply began
+    /// while another run's was in progress: reproduction on several cores.
+    pub concurrent_applies: Option<f64>,
     /// Seconds from starting a master on the killed one's database to the
     /// first lease a session received (with --restart).
     pub restart_to_first_lease_seconds: Option<f64>,
@@ -288,9 +291,9 @@ fn process_rss_mib(pid: u32) -> anyhow::Result<(f64, f64)> {
     Ok((field("VmRSS:")?, field("VmHWM:")?))
 }
 
-/// Quantiles 0.5 and 0.99 of the master's lease round-trip summary, ms.
-async fn lease_rtt(metrics: &str) -> Option<(f64, f64)> {
-    let text = tokio::task::spawn_blocking({
+/// The master's Prometheus text.
+async fn scrape(metrics: &str) -> Option<String> {
+    tokio::task::spawn_blocking({
         let metrics = metrics.to_string();
         move || {
             use std::io::{Read, Write};
@@ -303,13 +306,24 @@ async fn lease_rtt(metrics: &str) -> Option<(f64, f64)> {
         }
     })
     .await
-    .ok()??;
+    .ok()?
+}
+
+/// A metric's value in Prometheus text, by its full key (name and labels).
+fn metric(text: &str, key: &str) -> Option<f64> {
+    text.lines()
+        .find_map(|l| l.strip_prefix(key))
+        .and_then(|v| v.trim().parse::<f64>().ok())
+}
+
+/// Quantiles 0.5 and 0.99 of the master's lease round-trip summary, ms.
+fn lease_rtt(text: &str) -> Option<(f64, f64)> {
     let q = |quantile: &str| {
-        let key = format!("mbh_lease_rtt_seconds{{quantile=\"{quantile}\"}}");
-        text.lines()
-            .find_map(|l| l.strip_prefix(&key))
-            .and_then(|v| v.trim().parse::<f64>().ok())
-            .map(|v| v * 1e3)
+        metric(
+            text,
+            &format!("mbh_lease_rtt_seconds{{quantile=\"{quantile}\"}}"),
+        )
+        .map(|v| v * 1e3)
     };
     Some((q("0.5")?, q("0.99")?))
 }
@@ -463,7 +477,12 @@ pub async fn run(exe: &Path, o: &BenchOptions) -> anyhow::Result<MasterBench> {
         t0.elapsed().as_secs_f64(),
     );
     let (rss, peak) = process_rss_mib(pid)?;
-    let rtt = lease_rtt(&metrics).await;
+    let text = scrape(&metrics).await.unwrap_or_default();
+    let rtt = lease_rtt(&text);
+    let concurrent_applies = metric(&text, "mbh_applies_concurrent_total")
+        .zip(metric(&text, "mbh_applies_total"))
+        .filter(|&(_, all)| all > 0.0)
+        .map(|(c, all)| c / all);
     for s in &sessions {
         if s.is_finished() {
             bail!("a bench session ended early (see the master log)");
@@ -519,6 +538,7 @@ pub async fn run(exe: &Path, o: &BenchOptions) -> anyhow::Result<MasterBench> {
         nominal_utilisation: (o.eval_ms > 0.0)
             .then(|| evaluations as f64 * o.eval_ms / 1e3 / slot_seconds),
         lease_rtt_ms: rtt,
+        concurrent_applies,
         restart_to_first_lease_seconds: restart,
         dual_task_evaluation_micros: eval_micros,
         master_share_of_evaluation: per_eval / eval_micros,

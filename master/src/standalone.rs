@@ -80,6 +80,7 @@ impl Standalone {
             metrics: None,
             scheduler: SchedulerConfig::default(),
             snapshots: Default::default(),
+            compression: Default::default(),
         };
         let master = tokio::task::spawn_blocking(move || Master::open(&serve_opts))
             .await

@@ -307,3 +307,62 @@ fn a_corrupt_database_is_refused_with_a_clear_error() {
         "the file is left as it was"
     );
 }
+
+/// The encoding the master answered a Work session with, for a client that
+/// accepts `accept` (None: advertises nothing).
+fn lease_encoding(port: u16, accept: Option<tonic::codec::CompressionEncoding>) -> Option<String> {
+    use tokio_stream::wrappers::ReceiverStream;
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    rt.block_on(async {
+        let mut c = proto::v1::work_client::WorkClient::connect(format!("http://127.0.0.1:{port}"))
+            .await
+            .unwrap();
+        if let Some(e) = accept {
+            c = c.accept_compressed(e);
+        }
+        let (tx, rx) = tokio::sync::mpsc::channel(4);
+        tx.send(hello(
+            "encoding-probe",
+            &common::fingerprint::fingerprint(),
+            proto::PROTOCOL_VERSION,
+        ))
+        .await
+        .unwrap();
+        let mut r = c.session(ReceiverStream::new(rx)).await.unwrap();
+        // The Welcome decodes whatever the encoding.
+        let first = r.get_mut().message().await.unwrap().unwrap();
+        assert!(matches!(
+            first.body,
+            Some(proto::v1::master_message::Body::Welcome(_))
+        ));
+        r.metadata()
+            .get("grpc-encoding")
+            .map(|v| v.to_str().unwrap().to_string())
+    })
+}
+
+#[test]
+fn compressed_leases_are_negotiated_and_change_no_bits() {
+    let dir = TempDir::new("zstd");
+    let port = free_port();
+    let db = dir.join("m.sqlite");
+    let _m = start_master(&dir, port, &db, &["--work-compression", "zstd"], "m.log");
+    // Compressed only for a client that accepts it; grpcurl and other
+    // clients that advertise nothing get plain messages.
+    assert_eq!(
+        lease_encoding(port, Some(tonic::codec::CompressionEncoding::Zstd)).as_deref(),
+        Some("zstd")
+    );
+    assert_eq!(lease_encoding(port, None), None);
+    let _w1 = start_worker(&dir, port, "w1", &[]);
+    let _w2 = start_worker(&dir, port, "w2", &[]);
+    let t = toml(&dir, 4);
+    let (ok, _, err) = master_cli(port, &["submit", t.to_str().unwrap()]);
+    assert!(ok, "{err}");
+    wait_until(
+        Duration::from_secs(120),
+        "both runs done with zstd leases",
+        || runs_done(&db) == (2, 2),
+    );
+    assert_eq!(history(&db), standalone_history(&dir, &t, 2));
+}

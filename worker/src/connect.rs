@@ -226,8 +226,12 @@ async fn session(
         .channel()
         .await
         .map_err(|e| Refusal::Retry(e.to_string()))?;
+    // Advertise both encodings: the master decides whether to compress its
+    // leases (`master serve --work-compression`); results go uncompressed.
     let mut client = v1::work_client::WorkClient::with_interceptor(ch, target.bearer())
-        .max_decoding_message_size(MAX_CLIENT_MESSAGE_BYTES);
+        .max_decoding_message_size(MAX_CLIENT_MESSAGE_BYTES)
+        .accept_compressed(tonic::codec::CompressionEncoding::Gzip)
+        .accept_compressed(tonic::codec::CompressionEncoding::Zstd);
     let (out_tx, out_rx) = mpsc::channel::<v1::WorkerMessage>(64);
     let hello = v1::Hello {
         protocol_version: PROTOCOL_VERSION,

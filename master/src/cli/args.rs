@@ -6,6 +6,7 @@ use std::path::PathBuf;
 use clap::{Args, Parser, Subcommand};
 use common::{Domain, Method, ProfileKind};
 use master::report::ExportFormat;
+use master::service::WorkCompression;
 use master::source::Source;
 use proto::process::LogFormat;
 use proto::transport::{Target, read_token};
@@ -162,6 +163,10 @@ pub(crate) struct ServeArgs {
     /// ... and at least this often per run, seconds.
     #[arg(long, default_value_t = 60.0)]
     pub(crate) snapshot_seconds: f64,
+    /// Compress leases to workers that accept it (gRPC negotiation); worth
+    /// it only where the network, not the master's CPU, is the limit.
+    #[arg(long, value_enum, default_value_t = WorkCompression::None)]
+    pub(crate) work_compression: WorkCompression,
 }
 
 /// Run an experiment on this machine: a loopback master and local workers.

@@ -36,6 +36,7 @@ pub(super) async fn serve(a: ServeArgs, log: LogFormat) -> anyhow::Result<()> {
                 .filter(|d| !d.is_zero())
                 .context("--snapshot-seconds must be a positive number of seconds")?,
         },
+        compression: a.work_compression,
     };
     let tls = opts.tls.clone();
     let master: Arc<Master> = tokio::task::spawn_blocking(move || Master::open(&opts)).await??;

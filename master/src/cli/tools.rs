@@ -68,6 +68,12 @@ pub(super) async fn bench_master(a: BenchMasterArgs) -> anyhow::Result<()> {
     if let Some((p50, p99)) = b.lease_rtt_ms {
         outln!("lease round trip            {p50:>12.1} ms p50, {p99:.1} ms p99")?;
     }
+    if let Some(c) = b.concurrent_applies {
+        outln!(
+            "generations applied         {:>12.1} % while another run's was being applied",
+            c * 100.0
+        )?;
+    }
     if let Some(t) = b.restart_to_first_lease_seconds {
         outln!("restart to first lease      {t:>12.2} s (after SIGKILL)")?;
     }

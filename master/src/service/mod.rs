@@ -91,7 +91,32 @@ pub struct Master {
     writer: Writer,
     applier: std::sync::mpsc::Sender<u64>,
     snapshots: SnapshotPolicy,
+    compression: WorkCompression,
+    /// Generations being applied right now (reproduction, speciation,
+    /// encoding), for `mbh_applies_concurrent_total`.
+    applying: std::sync::atomic::AtomicUsize,
     draining: AtomicBool,
+}
+
+/// Counts one generation's apply in [`Master::applying`] while it lives.
+struct Applying<'a>(&'a std::sync::atomic::AtomicUsize);
+
+impl<'a> Applying<'a> {
+    fn start(count: &'a std::sync::atomic::AtomicUsize) -> Applying<'a> {
+        let others = count.fetch_add(1, Ordering::SeqCst);
+        metrics::counter!("mbh_applies_total").increment(1);
+        if others > 0 {
+            // Another run's generation is being applied on another thread.
+            metrics::counter!("mbh_applies_concurrent_total").increment(1);
+        }
+        Applying(count)
+    }
+}
+
+impl Drop for Applying<'_> {
+    fn drop(&mut self) {
+        self.0.fetch_sub(1, Ordering::SeqCst);
+    }
 }
 
 /// A step applied in memory, waiting for its transaction.
@@ -120,6 +145,39 @@ pub struct ServeOptions {
     pub scheduler: SchedulerConfig,
     /// When runs' full states are stored.
     pub snapshots: SnapshotPolicy,
+    /// How Work messages to workers are compressed.
+    pub compression: WorkCompression,
+}
+
+/// Compression of the master's Work messages (leases) to workers.
+///
+/// Negotiated as gRPC does it: a worker advertises what it can read
+/// (`grpc-accept-encoding`; this project's workers accept gzip and zstd),
+/// and the master compresses only for a worker that can read it. Results
+/// (a few dozen bytes per evaluation) are never compressed. Off by default:
+/// on loopback and on a LAN it costs master CPU and saves nothing that
+/// matters; it pays when the link, not the master, is the limit
+/// (`docs/performance.md`, wire bytes).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum WorkCompression {
+    /// Uncompressed.
+    #[default]
+    None,
+    /// gzip (level 6, tonic's).
+    Gzip,
+    /// zstd (level 3, tonic's).
+    Zstd,
+}
+
+impl WorkCompression {
+    /// tonic's encoding, if any.
+    pub fn encoding(self) -> Option<tonic::codec::CompressionEncoding> {
+        match self {
+            WorkCompression::None => None,
+            WorkCompression::Gzip => Some(tonic::codec::CompressionEncoding::Gzip),
+            WorkCompression::Zstd => Some(tonic::codec::CompressionEncoding::Zstd),
+        }
+    }
 }
 
 /// Why the master could not start or serve.
@@ -170,6 +228,8 @@ impl Master {
                 generations: opts.snapshots.generations.max(1),
                 ..opts.snapshots
             },
+            compression: opts.compression,
+            applying: Default::default(),
             draining: AtomicBool::new(false),
         });
         master.start_appliers(applications)?;
@@ -313,6 +373,7 @@ impl Master {
         let Some((mut run, results)) = taken else {
             return;
         };
+        let _applying = Applying::start(&self.applying);
         let n = results.len() as u64;
         let Some(meta) = self.meta.lock().expect("meta lock").get(&run_id).cloned() else {
             return;
@@ -586,10 +647,13 @@ pub async fn serve(
     let control =
         v1::control_server::ControlServer::new(control::ControlService::new(Arc::clone(&master)))
             .max_decoding_message_size(MAX_MESSAGE_BYTES);
-    let work =
+    let mut work =
         proto::encoded::work_server::WorkServer::new(work::WorkService::new(Arc::clone(&master)))
             .max_decoding_message_size(MAX_MESSAGE_BYTES)
             .max_encoding_message_size(64 << 20);
+    if let Some(encoding) = master.compression.encoding() {
+        work = work.send_compressed(encoding);
+    }
     let mut builder = Server::builder();
     if let Some((cert, key)) = tls {
         let read = |p: &PathBuf| {
