@@ -26,8 +26,13 @@ pub enum LogFormat {
 pub fn init_logging(format: LogFormat, default: &str) {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
+    // Colours only on a terminal: logs redirected to a file (a Slurm job's
+    // output, a container's log, `2> master.log`) stay plain text that grep
+    // and log shippers read.
+    use std::io::IsTerminal;
     let b = tracing_subscriber::fmt()
         .with_env_filter(filter)
+        .with_ansi(std::io::stderr().is_terminal())
         .with_writer(std::io::stderr);
     // A second call (tests, the standalone mode) keeps the first subscriber.
     let _ = match format {

@@ -120,7 +120,16 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let slots = slots
                 .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
             let token = token_file.as_deref().map(read_token).transpose()?;
-            let host = std::env::var("HOSTNAME").unwrap_or_else(|_| "worker".into());
+            // The kernel's host name first: $HOSTNAME is a shell variable
+            // that launchers copy between machines (srun propagates the
+            // batch node's environment, so every Slurm worker was named
+            // after the first node).
+            let host = std::fs::read_to_string("/proc/sys/kernel/hostname")
+                .ok()
+                .map(|h| h.trim().to_string())
+                .filter(|h| !h.is_empty())
+                .or_else(|| std::env::var("HOSTNAME").ok())
+                .unwrap_or_else(|| "worker".into());
             let opts = worker::connect::ConnectOptions {
                 url,
                 slots,
