@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
 # The whole test suite: formatting, lints, every test (end-to-end tests run
 # the release binaries through MBH_BIN_DIR), the glibc path of the goldens,
-# the compose cluster test, 20 s of fuzzing per target and a one-iteration
-# run of the benches. `.ci/run` calls this.
+# the compose cluster test, the Slurm cluster test, 20 s of fuzzing per
+# target and a one-iteration run of the benches. `.ci/run` calls this.
 #   scripts/test.sh                       everything CI runs
 #   MBH_FUZZ_SECONDS=600 scripts/test.sh  with 10 minutes of fuzzing per target
+#   MBH_SLURM_TIME_LIMIT=1 scripts/test.sh   with the Slurm job that hits its time limit
 # The load test is ignored by default: see docs/reliability.md.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -59,6 +60,9 @@ cargo test -p common --release --no-default-features --test golden --test change
 
 step "compose cluster in Docker (deploy/test-compose.sh; skips without Docker)"
 bash deploy/test-compose.sh
+
+step "Slurm cluster in Docker (deploy/slurm/test-slurm.sh; skips without Docker or Slurm)"
+bash deploy/slurm/test-slurm.sh ${MBH_SLURM_TIME_LIMIT:+--time-limit}
 
 step "fuzzing: each libFuzzer target for 20 s (scripts/fuzz.sh; RUSTC_BOOTSTRAP=1, --sanitizer none)"
 bash scripts/fuzz.sh "${MBH_FUZZ_SECONDS:-20}"
