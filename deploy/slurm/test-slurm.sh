@@ -73,6 +73,7 @@ cleanup() {
     exit $rc
 }
 trap cleanup EXIT
+trap 'exit 130' INT TERM   # a signal also runs the cleanup
 
 say "building release binaries"
 cargo build --release --quiet -p master -p worker
