@@ -151,16 +151,5 @@ docker cp "$master_container:/tmp/backup.sqlite" "$work/cluster.sqlite"
 say "running the same experiment standalone for reference"
 $M run deploy/compose-test.toml --db "$work/standalone.sqlite" --out "$work/out" >/dev/null 2>&1
 
-python3 - "$work/cluster.sqlite" "$work/standalone.sqlite" <<'EOF'
-import sqlite3, sys
-q = """SELECT r.domain, r.method, r.replicate, g.generation, g.champion_fitness, g.champion_genome
-       FROM generations g JOIN runs r ON r.id = g.run_id
-       ORDER BY r.domain, r.method, r.replicate, g.generation"""
-a, b = (sqlite3.connect(p).execute(q).fetchall() for p in sys.argv[1:])
-if a != b or not a:
-    print(f"test-compose: histories differ ({len(a)} vs {len(b)} generations)")
-    sys.exit(1)
-runs = len({r[:3] for r in a})
-print(f"test-compose: {runs} runs, {len(a)} generations: cluster history == standalone history")
-EOF
+python3 scripts/same-history.py "$work/cluster.sqlite" "$work/standalone.sqlite" "test-compose: cluster"
 say "PASSED"

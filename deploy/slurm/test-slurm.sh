@@ -201,19 +201,7 @@ wait_job() {   # job, limit in seconds; prints the final state
 }
 sql() { python3 -c 'import sqlite3, sys; print(sqlite3.connect(sys.argv[1]).execute(sys.argv[2]).fetchone()[0])' "$@"; }
 compare() {   # cluster db, standalone db, what
-    python3 - "$1" "$2" "$3" <<'EOF'
-import sqlite3, sys
-q = """SELECT r.domain, r.method, r.replicate, g.generation, g.champion_fitness,
-              g.best_fitness, g.mean_fitness, g.species, g.champion_genome
-       FROM generations g JOIN runs r ON r.id = g.run_id
-       ORDER BY r.domain, r.method, r.replicate, g.generation"""
-a, b = (sqlite3.connect(p).execute(q).fetchall() for p in sys.argv[1:3])
-if a != b or not a:
-    print(f"test-slurm: {sys.argv[3]}: histories differ ({len(a)} vs {len(b)} generations)")
-    sys.exit(1)
-runs = len({r[:3] for r in a})
-print(f"test-slurm: {sys.argv[3]}: {runs} runs, {len(a)} generations: Slurm history == standalone history")
-EOF
+    python3 scripts/same-history.py "$1" "$2" "test-slurm: $3"
 }
 
 say "1. sbatch --nodes=3: a short experiment, to its end"
