@@ -39,8 +39,8 @@ missing() { for b in "${need[@]}"; do command -v "$b" >/dev/null 2>&1 || return 
 if missing; then
     if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
         say "installing slurmctld slurmd slurm-client munge (Debian packages)"
-        DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \
-            slurmctld slurmd slurm-client munge >/dev/null 2>&1 || true
+        { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq \
+            --no-install-recommends slurmctld slurmd slurm-client munge; } >/dev/null 2>&1 || true
     fi
     if missing; then
         say "SKIPPED: Slurm is not installed and cannot be (needs root and apt-get: slurmctld slurmd slurm-client munge)"
