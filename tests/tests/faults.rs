@@ -81,7 +81,15 @@ fn kill_inside_a_write(
     let mut args = vec!["serve", "--listen", &listen, "--db", db.to_str().unwrap()];
     args.extend_from_slice(extra);
     let mut hooked = Proc::start_env("master", &args, &log, &[(hook, "3000")]);
-    let needle = format!("fault injection: {what} transaction open");
+    // The checkpoint hook delays every transaction, and the first one after
+    // a restart may be a snapshot (logged as such) when the run's log is
+    // due one: its kill must land inside whichever comes first. (A CI run
+    // waited for the second one, and the first committed a generation.)
+    let needle = if hook == "MBH_FAULT_CHECKPOINT_DELAY_MS" {
+        "fault injection: ".to_string()
+    } else {
+        format!("fault injection: {what} transaction open")
+    };
     let end = Instant::now() + Duration::from_secs(120);
     while !std::fs::read_to_string(&log)
         .unwrap_or_default()
