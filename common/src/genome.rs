@@ -505,20 +505,14 @@ impl Genome {
                 }
             }
             previous = Some(l.innovation);
-            let kind = |id: u32| {
-                self.neurons
-                    .binary_search_by_key(&id, |n| n.id)
-                    .ok()
-                    .map(|k| self.neurons[k].kind)
-            };
-            if kind(l.source).is_none() {
+            if self.neuron(l.source).is_none() {
                 return Err(GenomeError::UnknownNeuron {
                     innovation: l.innovation,
                     end: "source",
                     id: l.source,
                 });
             }
-            match kind(l.target) {
+            match self.neuron(l.target).map(|n| n.kind) {
                 None => {
                     return Err(GenomeError::UnknownNeuron {
                         innovation: l.innovation,
@@ -617,6 +611,14 @@ impl Genome {
     /// The neurons, sorted by id.
     pub fn neurons(&self) -> &[Neuron] {
         &self.neurons
+    }
+
+    /// The neuron with this id (binary search: the neurons are sorted by id).
+    pub fn neuron(&self, id: u32) -> Option<&Neuron> {
+        self.neurons
+            .binary_search_by_key(&id, |n| n.id)
+            .ok()
+            .map(|k| &self.neurons[k])
     }
 
     /// The links, in ascending innovation order.

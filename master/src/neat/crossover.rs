@@ -82,12 +82,6 @@ pub fn crossover(
         .filter(|n| n.kind != NeuronKind::Hidden)
         .copied()
         .collect();
-    let find = |g: &Genome, id: u32| {
-        g.neurons()
-            .binary_search_by_key(&id, |n| n.id)
-            .ok()
-            .map(|k| g.neurons()[k])
-    };
     // Each endpoint once, in id order; parent 1's non-hidden neurons are in
     // id order too (a genome's neurons are), so both lookups are binary
     // searches. The order of `neurons` is Draft::finish's to fix (by id).
@@ -99,7 +93,7 @@ pub fn crossover(
         if neurons[..fixed]
             .binary_search_by_key(&id, |n| n.id)
             .is_err()
-            && let Some(n) = find(g1, id).or_else(|| find(g2, id))
+            && let Some(&n) = g1.neuron(id).or_else(|| g2.neuron(id))
         {
             neurons.push(n);
         }
