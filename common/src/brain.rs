@@ -28,7 +28,13 @@
 //!
 //! [`Scalar::sigmoid`]: crate::profile::Scalar::sigmoid
 
+use crate::math::lanes::{EXP_BATCH, Path};
 use crate::profile::Scalar;
+
+const _: () = assert!(
+    MAX_TARGETS == EXP_BATCH,
+    "one lane exp batch per brain pass"
+);
 
 /// Substrate passes per step (`docs/spec/evolution.md` section 2).
 pub const PASSES_PER_STEP: usize = 2;
@@ -181,26 +187,65 @@ impl<N: Scalar> Brain<N> {
     // Not inlined, so `scripts/callgrind.sh` can count it apart.
     #[inline(never)]
     pub fn activate(&mut self, inputs: &[N]) {
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU has AVX2, checked on the line above.
-            unsafe { self.activate_avx2(inputs) };
-            return;
-        }
-        self.activate_portable(inputs);
+        self.activate_on(Path::detect(), inputs);
     }
 
-    /// [`Brain::activate`] compiled with AVX2: 4-wide rows instead of SSE2's
-    /// 2-wide. The same bits: each lane does the same IEEE multiply and add
-    /// in the same order, and Rust never fuses them into an FMA.
+    /// [`Brain::activate`] on a given lane path (the tests run every path
+    /// the CPU has): AVX-512 or AVX2 rows and sigmoids in 8 or 4 lanes;
+    /// portable: the scalar sigmoid, rows with AVX2 where the CPU has it
+    /// (the lane `exp` needs CORE-MATH; see `crate::math::lanes`).
+    ///
+    /// # Panics
+    /// If the CPU lacks the path (see [`Path::available`]).
+    pub fn activate_on(&mut self, path: Path, inputs: &[N]) {
+        match path {
+            #[cfg(target_arch = "x86_64")]
+            Path::Avx512 => {
+                assert!(std::arch::is_x86_feature_detected!("avx512f"));
+                // SAFETY: AVX-512F checked above, FMA implied by the path.
+                unsafe { self.activate_avx512(inputs) }
+            }
+            #[cfg(target_arch = "x86_64")]
+            Path::Avx2 => {
+                assert!(std::arch::is_x86_feature_detected!("avx2"));
+                // SAFETY: AVX2 checked above, FMA implied by the path.
+                unsafe { self.activate_avx2_fma(inputs) }
+            }
+            #[cfg(target_arch = "x86_64")]
+            _ if std::arch::is_x86_feature_detected!("avx2") => {
+                // SAFETY: the CPU has AVX2, checked on the line above.
+                unsafe { self.activate_avx2(inputs) }
+            }
+            _ => self.activate_with::<0>(inputs),
+        }
+    }
+
+    /// Rows and sigmoids compiled with AVX-512: 8 lanes per vector.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,fma")]
+    unsafe fn activate_avx512(&mut self, inputs: &[N]) {
+        self.activate_with::<8>(inputs);
+    }
+
+    /// Rows and sigmoids compiled with AVX2 and FMA: 4 lanes per vector.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn activate_avx2_fma(&mut self, inputs: &[N]) {
+        self.activate_with::<4>(inputs);
+    }
+
+    /// Rows with AVX2, sigmoids one scalar call each. The same bits: each
+    /// lane does the same IEEE multiply and add in the same order, and Rust
+    /// never fuses them into an FMA.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     unsafe fn activate_avx2(&mut self, inputs: &[N]) {
-        self.activate_portable(inputs);
+        self.activate_with::<0>(inputs);
     }
 
+    /// The two passes with sigmoids `W` lanes at a time (0: scalar calls).
     #[inline(always)]
-    fn activate_portable(&mut self, inputs: &[N]) {
+    fn activate_with<const W: usize>(&mut self, inputs: &[N]) {
         let (n_in, n_hidden) = (self.n_in, self.n_hidden);
         let (input_rows, hidden_rows) = self.dense.split_at(n_in);
         // The inputs' partial sums, shared by both passes.
@@ -211,18 +256,30 @@ impl<N: Scalar> Brain<N> {
             let cols = if last { self.cols } else { self.hidden_cols };
             let mut acc = prefix;
             add_rows(&mut acc, &self.hidden[..n_hidden], hidden_rows, cols);
-            for ((h, &a), &b) in self.hidden[..n_hidden].iter_mut().zip(&acc).zip(&self.bias) {
-                *h = (a + b).sigmoid();
-            }
-            if last {
-                let (t0, t1) = (n_hidden, self.n_targets);
-                for ((o, &a), &b) in self
-                    .out
-                    .iter_mut()
-                    .zip(&acc[t0..t1])
-                    .zip(&self.bias[t0..t1])
-                {
-                    *o = (a + b).sigmoid();
+            if W == 0 {
+                for ((h, &a), &b) in self.hidden[..n_hidden].iter_mut().zip(&acc).zip(&self.bias) {
+                    *h = (a + b).sigmoid();
+                }
+                if last {
+                    let (t0, t1) = (n_hidden, self.n_targets);
+                    for ((o, &a), &b) in self
+                        .out
+                        .iter_mut()
+                        .zip(&acc[t0..t1])
+                        .zip(&self.bias[t0..t1])
+                    {
+                        *o = (a + b).sigmoid();
+                    }
+                }
+            } else {
+                // Every column at once: the padding columns compute a
+                // sigmoid nobody reads, cheaper than a scalar call.
+                let sums: [N; MAX_TARGETS] = std::array::from_fn(|t| acc[t] + self.bias[t]);
+                let v = N::sigmoid_batch::<W>(&sums);
+                self.hidden[..n_hidden].copy_from_slice(&v[..n_hidden]);
+                if last {
+                    let (t0, t1) = (n_hidden, self.n_targets);
+                    self.out[..t1 - t0].copy_from_slice(&v[t0..t1]);
                 }
             }
         }
@@ -361,8 +418,11 @@ mod tests {
                 targets.push((bias, links));
             }
             let mut dense = b.finish();
-            // The portable path too, on a machine where `activate` takes AVX2.
-            let mut portable = dense.clone();
+            // Every lane path this CPU has, each from its own copy.
+            let mut paths: Vec<(Path, Brain<N>)> = Path::available()
+                .into_iter()
+                .map(|p| (p, dense.clone()))
+                .collect();
             let mut reference = Reference {
                 n_in,
                 n_hidden,
@@ -379,12 +439,20 @@ mod tests {
                     })
                     .collect();
                 dense.activate(&inputs);
-                portable.activate_portable(&inputs);
                 reference.activate(&inputs);
-                assert_eq!(
-                    portable.out.map(|v| v.to_f64().to_bits()),
-                    dense.out.map(|v| v.to_f64().to_bits())
-                );
+                for (path, brain) in &mut paths {
+                    brain.activate_on(*path, &inputs);
+                    assert_eq!(
+                        brain.out.map(|v| v.to_f64().to_bits()),
+                        dense.out.map(|v| v.to_f64().to_bits()),
+                        "{path:?}"
+                    );
+                    assert_eq!(
+                        brain.hidden.map(|v| v.to_f64().to_bits()),
+                        dense.hidden.map(|v| v.to_f64().to_bits()),
+                        "{path:?}"
+                    );
+                }
                 for k in 0..4 {
                     let r = if k < 3 || pref {
                         reference.out[k]

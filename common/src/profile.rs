@@ -12,6 +12,7 @@ use std::fmt::Debug;
 use std::ops::{Add, Div, Mul, Neg, Sub};
 
 use crate::math;
+use crate::math::lanes::{self, EXP_BATCH};
 use crate::names::ProfileKind;
 
 /// The number type of CPPNs and substrate brains: f64 (`corrected`) or f32
@@ -49,6 +50,12 @@ pub trait Scalar:
     fn sine(self) -> Self;
     /// Substrate neuron activation, `1/(1+exp(-4.9x))`.
     fn sigmoid(self) -> Self;
+    /// [`Scalar::sigmoid`] of [`EXP_BATCH`] values with the lane `exp`, `W`
+    /// lanes at a time (`crate::math::lanes`; W = 0: one scalar call each),
+    /// with exactly the bits of the scalar formula. Width 4 or 8 belongs
+    /// inside a function compiled with AVX2+FMA or AVX-512 (elsewhere the
+    /// result is the same, only slow).
+    fn sigmoid_batch<const W: usize>(v: &[Self; EXP_BATCH]) -> [Self; EXP_BATCH];
 }
 
 /// Slope of both sigmoids (`docs/spec/evolution.md` sections 1 and 2).
@@ -89,6 +96,14 @@ impl Scalar for f64 {
     #[inline(always)]
     fn sigmoid(self) -> Self {
         1.0 / (1.0 + math::exp(-SIGMOID_SLOPE * self))
+    }
+    #[inline(always)]
+    fn sigmoid_batch<const W: usize>(v: &[Self; EXP_BATCH]) -> [Self; EXP_BATCH] {
+        if W == 0 {
+            return v.map(Scalar::sigmoid);
+        }
+        let e = lanes::exp_wide::<W>(&v.map(|x| -SIGMOID_SLOPE * x));
+        e.map(|e| 1.0 / (1.0 + e))
     }
 }
 
@@ -131,6 +146,15 @@ impl Scalar for f32 {
     fn sigmoid(self) -> Self {
         let e = math::exp((-(SIGMOID_SLOPE as f32) * self) as f64) as f32;
         1.0f32 / (1.0f32 + e)
+    }
+    /// The same f32 operations around the lane `f32(exp(f64))`.
+    #[inline(always)]
+    fn sigmoid_batch<const W: usize>(v: &[Self; EXP_BATCH]) -> [Self; EXP_BATCH] {
+        if W == 0 {
+            return v.map(Scalar::sigmoid);
+        }
+        let e = lanes::exp_f32_wide::<W>(&v.map(|x| -(SIGMOID_SLOPE as f32) * x));
+        e.map(|e| 1.0f32 / (1.0f32 + e))
     }
 }
 

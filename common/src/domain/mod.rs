@@ -14,6 +14,7 @@ pub mod team_patrol;
 pub mod two_rooms;
 
 use crate::brain::Brain;
+use crate::math::lanes;
 use crate::names::Arbitration;
 use crate::profile::Scalar;
 use geometry::{Point, WallGrid, collides, wrap};
@@ -39,6 +40,10 @@ pub fn range_input<N: Scalar>(d: f64, radius: f64, scale: f64) -> N {
 
 /// Most rangefinders of any robot (the patrol robot's six, `docs/spec/domains.md` section 2).
 pub const MAX_RANGEFINDERS: usize = 6;
+const _: () = assert!(
+    MAX_RANGEFINDERS <= lanes::SINCOS_BATCH,
+    "one lane batch per ray fan"
+);
 
 /// The last sines and cosines a body computed, by the heading's bits: the
 /// same heading gives the same bits, so a robot that does not turn (going
@@ -135,8 +140,16 @@ impl Body {
     pub fn ray_offsets(&mut self, angles: &[f64], range: f64) -> &[(f64, f64)] {
         let key = self.h.to_bits();
         if self.memo.ray_key != Some(key) {
-            for (o, &a) in self.memo.rays.iter_mut().zip(angles) {
-                let (sin, cos) = crate::math::sin_cos(self.h + a);
+            // All the rays' angles in SIMD lanes (same bits as one call each);
+            // the unused lanes repeat the first angle.
+            let n = angles.len();
+            let mut x = [self.h + angles[0]; lanes::SINCOS_BATCH];
+            for (x, &a) in x.iter_mut().zip(angles) {
+                *x = self.h + a;
+            }
+            let mut sc = [(0.0, 0.0); lanes::SINCOS_BATCH];
+            lanes::sin_cos_batch(lanes::Path::detect(), &x, n, &mut sc);
+            for (o, &(sin, cos)) in self.memo.rays.iter_mut().zip(&sc[..n]) {
                 *o = (cos * range, sin * range);
             }
             self.memo.ray_key = Some(key);

@@ -11,6 +11,15 @@
 //! glibc, though glibc differs from it in the last bit on about 0.1% of
 //! inputs; it costs about 25% of evaluation speed. Which one is used is
 //! decided here and only here; see the README ("Exactness").
+//!
+//! [`lanes`] computes the same functions several arguments at a time in
+//! SIMD lanes, with exactly these bits (CORE-MATH is correctly rounded, so
+//! its results are unique and a lane kernel with a rounding test can match
+//! them; with the platform libm the lane functions are the scalar calls).
+
+pub mod lanes;
+mod simd;
+mod tables;
 
 /// e^x, as the platform's libm computes it.
 #[inline(always)]

@@ -1,0 +1,576 @@
+//! `exp` and `sincos` in SIMD lanes with exactly the bits of the scalar CORE-MATH calls.
+//!
+//! A correctly rounded result is unique, so any code that returns it gives
+//! CORE-MATH's bits whatever its own steps. Each kernel below computes a
+//! result with a proven error bound, and a *rounding test* per lane decides
+//! whether every value inside that bound rounds to the same number; if so,
+//! that number is the correctly rounded one, and if not (rarely) the lane is
+//! recomputed with the scalar call. Lanes outside a kernel's range (huge
+//! arguments, NaN) go to the scalar call too. So the lane functions equal
+//! the scalar ones on every input, by construction; the tests check it on
+//! every dispatch path (`docs/performance.md` section 6 has the proofs' runs
+//! and the error analysis in full).
+//!
+//! The kernels are plain Rust over fixed-size arrays, `#[inline(always)]`,
+//! so each caller compiled with `#[target_feature]` (AVX2+FMA, AVX-512) gets
+//! them vectorised by the compiler at its own width; IEEE add, multiply and
+//! fused multiply-add are correctly rounded per lane exactly as in scalar
+//! code, and Rust never contracts or reassociates floating-point operations.
+//! Written by hand because no crate offers correctly rounded lane functions
+//! (SLEEF and its ports are 1-ulp, not correctly rounded).
+//!
+//! - [`exp_f32_lanes`]: `f32(exp(x))` for the `original` profile, whose
+//!   sigmoid rounds the f64 `exp` of an f32 argument to f32. Only that
+//!   rounding matters, so the kernel is a plain f64 polynomial (relative
+//!   error below 2^-46) and the test asks whether both ends of the interval
+//!   round to the same f32. Proved on all 2^32 f32 arguments
+//!   (`every_f32_sigmoid_argument`, ignored; CI runs a sample).
+//! - [`exp_lanes`]: the correctly rounded f64 `exp` (the `corrected`
+//!   sigmoid): a double-double result with relative error below 2^-72, from
+//!   a 64-entry table of 2^(i/64) and a degree-7 polynomial; the test is
+//!   CORE-MATH's own (`fh + (fl - eps) == fh + (fl + eps)`).
+//! - [`sin_cos_lanes`]: correctly rounded sin and cos for |x| <= 64 (the
+//!   domains' headings plus ray angles stay within about 4.5): reduction by
+//!   multiples of pi/64 (exact in three parts), a 128-entry double-double
+//!   table of sin(j*pi/64) and short polynomials; absolute error below 2^-68.
+
+use super::simd::Simd;
+#[cfg(target_arch = "x86_64")]
+use super::simd::{Avx2, Avx512};
+use super::tables;
+
+/// Adds 1.5 * 2^52: rounds a double of magnitude below 2^51 to an integer
+/// (ties to even) whose bits minus this constant's bits are that integer.
+const SHIFT: f64 = 6_755_399_441_055_744.0;
+
+/// The tables as doubles (stored by their bits), high and low parts apart for gathers.
+const fn dd_parts<const N: usize>(bits: &[(u64, u64); N], low: bool) -> [f64; N] {
+    let mut out = [0.0; N];
+    let mut i = 0;
+    while i < N {
+        out[i] = f64::from_bits(if low { bits[i].1 } else { bits[i].0 });
+        i += 1;
+    }
+    out
+}
+static EXP2_HI: [f64; 64] = dd_parts(&tables::EXP2_64THS, false);
+static EXP2_LO: [f64; 64] = dd_parts(&tables::EXP2_64THS, true);
+static SIN_HI: [f64; 128] = dd_parts(&tables::SIN_PI_64THS, false);
+static SIN_LO: [f64; 128] = dd_parts(&tables::SIN_PI_64THS, true);
+const LN2_64: [f64; 3] = [
+    f64::from_bits(tables::LN2_64[0]),
+    f64::from_bits(tables::LN2_64[1]),
+    f64::from_bits(tables::LN2_64[2]),
+];
+const INV_LN2_64: f64 = f64::from_bits(tables::INV_LN2_64);
+const PI_64: [f64; 3] = [
+    f64::from_bits(tables::PI_64[0]),
+    f64::from_bits(tables::PI_64[1]),
+    f64::from_bits(tables::PI_64[2]),
+];
+const INV_PI_64: f64 = f64::from_bits(tables::INV_PI_64);
+
+/// `a + b` exactly as `(sum, error)` (Knuth's two-sum).
+#[inline(always)]
+fn two_sum<V: Simd>(a: V, b: V) -> (V, V) {
+    let s = a.add(b);
+    let bb = s.sub(a);
+    (s, a.sub(s.sub(bb)).add(b.sub(bb)))
+}
+
+/// `a + b` exactly as `(sum, error)` when |a| >= |b| (or a = 0).
+#[inline(always)]
+fn fast_two_sum<V: Simd>(a: V, b: V) -> (V, V) {
+    let s = a.add(b);
+    (s, b.sub(s.sub(a)))
+}
+
+/// `a * b` exactly as `(product, error)` with a fused multiply-add.
+#[inline(always)]
+fn two_prod<V: Simd>(a: V, b: V) -> (V, V) {
+    let p = a.mul(b);
+    (p, a.fma(b, V::splat(0.0).sub(p)))
+}
+
+/// The integer nearest `x * scale` (|x * scale| < 2^50), as a double and
+/// as the bits of `x * scale + SHIFT`, whose low 52 bits minus SHIFT's are
+/// that integer.
+#[inline(always)]
+fn nearest_integer<V: Simd>(x: V, scale: f64) -> (V, V::I) {
+    let z = x.fma(V::splat(scale), V::splat(SHIFT));
+    (z.sub(V::splat(SHIFT)), z.bits())
+}
+
+/// `(j, 2^e)` for the integer k in `zbits` (from [`nearest_integer`]) with
+/// k = 2^b e + j, 0 <= j < 2^b, -1022 <= e <= 1023.
+#[inline(always)]
+fn split_k<V: Simd>(zbits: V::I, b: u32) -> (V::I, V) {
+    let k = V::isub(zbits, V::isplat(SHIFT.to_bits() as i64));
+    let j = V::iand(k, V::isplat((1 << b) - 1));
+    // (k - j) = 2^b e, so (k - j) << (52 - b) = e << 52 (two's complement).
+    let e = V::ishl(V::isub(k, j), 52 - b);
+    (j, V::from_bits(V::iadd(e, V::isplat(1023 << 52))))
+}
+
+/// Bits of the lanes of `m`, with every lane at or past `n` counted as decided.
+#[inline(always)]
+fn undecided<V: Simd>(m: V::M, n: usize) -> u32 {
+    !V::mask_bits(m) & ((1u32 << n) - 1)
+}
+
+// ---------------------------------------------------------------- exp, f32 result
+
+/// Past this, `f32(exp(x))` is +inf (exp(100) = 2.7e43 > f32::MAX; the f64
+/// overflows only past 709.78, to inf as well).
+const EXP_F32_INF_ABOVE: f64 = 100.0;
+/// Below this, `f32(exp(x))` is +0 (exp(-110) = 1.7e-48, below half the
+/// smallest f32 subnormal, 7.0e-46).
+const EXP_F32_ZERO_BELOW: f64 = -110.0;
+/// Relative half-width of the interval the f32 test checks: the kernel's
+/// error is below 2^-46 (degree-11 Taylor remainder 2^-46.2 relative on
+/// |r| <= ln2/2, plus at most 2^-51 from the reduction and Horner's
+/// roundings), so 2^-44 holds with a margin of 4.
+const EXP_F32_EPS: f64 = 1.0 / (1u64 << 44) as f64;
+/// 1/n!, n = 0..=11, the Taylor coefficients of the f32 kernel.
+const INV_FACTORIAL: [f64; 12] = [
+    1.0,
+    1.0,
+    1.0 / 2.0,
+    1.0 / 6.0,
+    1.0 / 24.0,
+    1.0 / 120.0,
+    1.0 / 720.0,
+    1.0 / 5040.0,
+    1.0 / 40320.0,
+    1.0 / 362880.0,
+    1.0 / 3628800.0,
+    1.0 / 39916800.0,
+];
+
+/// ln 2 in two parts for the f32 kernel's reduction: the nearest double and the rest.
+const LN2_HI: f64 = std::f64::consts::LN_2;
+/// The rest of ln 2 after [`LN2_HI`] (ln 2 - LN2_HI rounded).
+const LN2_LO: f64 = f64::from_bits(tables::LN2_LO);
+
+/// `f32(exp(x))` per lane (as f64 lanes holding f32 values) and where it is decided.
+#[inline(always)]
+fn exp_f32_kernel<V: Simd>(x: V) -> (V, V::M) {
+    let xc = x
+        .min(V::splat(EXP_F32_INF_ABOVE))
+        .max(V::splat(EXP_F32_ZERO_BELOW));
+    let (kd, zbits) = nearest_integer(xc, std::f64::consts::LOG2_E);
+    let nk = V::splat(0.0).sub(kd);
+    let r = nk.fma(V::splat(LN2_LO), nk.fma(V::splat(LN2_HI), xc));
+    let mut p = V::splat(INV_FACTORIAL[11]);
+    for &c in INV_FACTORIAL[..11].iter().rev() {
+        p = p.fma(r, V::splat(c));
+    }
+    let (_, scale) = split_k::<V>(zbits, 0);
+    let y = p.mul(scale);
+    let lo = y.mul(V::splat(1.0 - EXP_F32_EPS)).round_f32();
+    let hi = y.mul(V::splat(1.0 + EXP_F32_EPS)).round_f32();
+    let inf = x.gt(V::splat(EXP_F32_INF_ABOVE));
+    let zero = x.lt(V::splat(EXP_F32_ZERO_BELOW));
+    let v = V::select(
+        inf,
+        V::splat(f64::INFINITY),
+        V::select(zero, V::splat(0.0), hi),
+    );
+    // NaN fails all four comparisons (x == x among them).
+    (v, V::or(V::or(inf, zero), V::and(x.eq(x), lo.eq(hi))))
+}
+
+/// `f32(exp(x as f64))` of `N` arguments (a multiple of `V::W`), bit for
+/// bit the scalar call.
+#[inline(always)]
+fn exp_f32_v<V: Simd, const N: usize>(x: &[f32; N]) -> [f32; N] {
+    let mut out = [0.0f32; N];
+    for c in (0..N).step_by(V::W) {
+        let (v, ok) = exp_f32_kernel(V::load_f32(&x[c..]));
+        v.store_f32(&mut out[c..]);
+        let mut bad = undecided::<V>(ok, V::W);
+        while bad != 0 {
+            let i = c + bad.trailing_zeros() as usize;
+            out[i] = super::exp(x[i] as f64) as f32;
+            bad &= bad - 1;
+        }
+    }
+    out
+}
+
+// ---------------------------------------------------------------- exp, f64 result
+
+/// Above this the lane kernel does not go (the result would leave the
+/// normal range); [`EXP_INF_ABOVE`] and beyond is +inf.
+const EXP_KERNEL_MAX: f64 = 708.0;
+/// Below this the lane kernel does not go; below [`EXP_ZERO_BELOW`] the result is +0.
+const EXP_KERNEL_MIN: f64 = -708.0;
+/// exp(x) overflows to +inf for x above 709.79 (CORE-MATH's threshold is
+/// 0x1.62e42fefa39efp+9); 710 is past it.
+const EXP_INF_ABOVE: f64 = 710.0;
+/// exp(x) rounds to +0 for x below -745.14 (half the smallest subnormal is
+/// e^-745.13); -746 is past it.
+const EXP_ZERO_BELOW: f64 = -746.0;
+/// The rounding test's relative half-width: the double-double result's
+/// error is below 2^-72 (see the module's analysis), so 2^-69 holds with a
+/// margin of 8; a lane fails the test with probability about 2^-15.
+const EXP_EPS: f64 = 1.0 / (1u128 << 69) as f64;
+
+/// Correctly rounded `exp(x)` per lane, and where it is decided.
+#[inline(always)]
+fn exp_kernel<V: Simd>(x: V) -> (V, V::M) {
+    let xc = x
+        .min(V::splat(EXP_KERNEL_MAX))
+        .max(V::splat(EXP_KERNEL_MIN));
+    // x = k ln2/64 + r, |r| <= ln2/128 (slightly more: 64/ln2 is rounded).
+    let (kd, zbits) = nearest_integer(xc, INV_LN2_64);
+    let t1 = xc.sub(kd.mul(V::splat(LN2_64[0]))); // exact: |k| < 2^17, Sterbenz
+    let (vh, vl) = two_prod(kd, V::splat(LN2_64[1]));
+    let (s, se) = two_sum(t1, V::splat(0.0).sub(vh));
+    let (rh, rl) = fast_two_sum(s, se.sub(vl).sub(kd.mul(V::splat(LN2_64[2]))));
+    // exp(r) = 1 + r + r^2/2 + c3, c3 = r^3/6 + ... + r^7/5040.
+    let (qh, ql) = two_prod(rh, rh);
+    let mut c = V::splat(1.0 / 5040.0);
+    for coef in [1.0 / 720.0, 1.0 / 120.0, 1.0 / 24.0, 1.0 / 6.0] {
+        c = c.fma(rh, V::splat(coef));
+    }
+    let c3 = rh.mul(qh).mul(c);
+    let half = V::splat(0.5);
+    let (ah, al) = fast_two_sum(V::splat(1.0), rh);
+    let (bh, bl) = fast_two_sum(ah, qh.mul(half));
+    let low = al.add(bl).add(rl.add(ql.mul(half).add(rh.mul(rl)))).add(c3);
+    // times 2^(j/64), j = k mod 64, from the table, and 2^e.
+    let (j, scale) = split_k::<V>(zbits, 6);
+    let th = V::gather(&EXP2_HI, j);
+    let tl = V::gather(&EXP2_LO, j);
+    let (ph, pl) = two_prod(th, bh);
+    let (fh, fl) = fast_two_sum(ph, pl.add(th.mul(low).add(tl.mul(bh))));
+    let eps = fh.mul(V::splat(EXP_EPS));
+    let u = fh.add(fl.sub(eps));
+    let v = fh.add(fl.add(eps));
+    let inf = x.gt(V::splat(EXP_INF_ABOVE));
+    let zero = x.lt(V::splat(EXP_ZERO_BELOW));
+    let res = V::select(
+        inf,
+        V::splat(f64::INFINITY),
+        V::select(zero, V::splat(0.0), v.mul(scale)),
+    );
+    // NaN fails every comparison.
+    let inside = x.abs_le(V::splat(EXP_KERNEL_MAX));
+    (res, V::or(V::or(inf, zero), V::and(inside, u.eq(v))))
+}
+
+/// `exp(x)` of `N` arguments (a multiple of `V::W`), bit for bit [`super::exp`].
+#[inline(always)]
+fn exp_v<V: Simd, const N: usize>(x: &[f64; N]) -> [f64; N] {
+    let mut out = [0.0f64; N];
+    for c in (0..N).step_by(V::W) {
+        let (v, ok) = exp_kernel(V::load(&x[c..]));
+        v.store(&mut out[c..]);
+        let mut bad = undecided::<V>(ok, V::W);
+        while bad != 0 {
+            let i = c + bad.trailing_zeros() as usize;
+            out[i] = super::exp(x[i]);
+            bad &= bad - 1;
+        }
+    }
+    out
+}
+
+// ---------------------------------------------------------------- sincos
+
+/// The largest |x| the sincos kernel takes (|k| = |x| 64/pi < 2^11, so
+/// `k * PI_64[0]` is exact); the domains' angles stay below about 4.5.
+const SINCOS_KERNEL_MAX: f64 = 64.0;
+/// The rounding test's absolute half-width: the kernel's absolute error is
+/// below 2^-68.7 (see the module's analysis), so 2^-66 holds with a margin
+/// of 6.5.
+const SINCOS_EPS: f64 = 1.0 / (1u128 << 66) as f64;
+
+/// 1/(2n+1)! with signs, n = 1..=4: sin r = r + r^3 (S1 + r^2 (S2 + ...)).
+const SIN_COEF: [f64; 4] = [-1.0 / 6.0, 1.0 / 120.0, -1.0 / 5040.0, 1.0 / 362880.0];
+/// 1/(2n)! with signs, n = 2..=5: cos r = 1 - r^2/2 + r^4 (C2 + r^2 (C3 + ...)).
+const COS_COEF: [f64; 4] = [1.0 / 24.0, -1.0 / 720.0, 1.0 / 40320.0, -1.0 / 3628800.0];
+
+/// Correctly rounded `(sin x, cos x)` per lane, and where both are decided.
+#[inline(always)]
+fn sin_cos_kernel<V: Simd>(x: V) -> (V, V, V::M) {
+    let zero = V::splat(0.0);
+    let half = V::splat(0.5);
+    let xc = x
+        .min(V::splat(SINCOS_KERNEL_MAX))
+        .max(V::splat(-SINCOS_KERNEL_MAX));
+    // x = k pi/64 + r, |r| <= pi/128 (slightly more: 64/pi is rounded).
+    let (kd, zbits) = nearest_integer(xc, INV_PI_64);
+    let t1 = xc.sub(kd.mul(V::splat(PI_64[0]))); // exact: |k| < 2^11, Sterbenz
+    let (vh, vl) = two_prod(kd, V::splat(PI_64[1]));
+    let (s, se) = two_sum(t1, zero.sub(vh));
+    let (rh, rl) = fast_two_sum(s, se.sub(vl).sub(kd.mul(V::splat(PI_64[2]))));
+    let (qh, ql) = two_prod(rh, rh);
+    // sin r = rh + rl_s + s3, cos r = 1 - qh/2 + c4.
+    let mut ps = V::splat(SIN_COEF[3]);
+    for &coef in SIN_COEF[..3].iter().rev() {
+        ps = ps.fma(qh, V::splat(coef));
+    }
+    let s3 = rh.mul(qh).mul(ps);
+    let mut pc = V::splat(COS_COEF[3]);
+    for &coef in COS_COEF[..3].iter().rev() {
+        pc = pc.fma(qh, V::splat(coef));
+    }
+    let c4 = qh.mul(qh).fma(pc, zero.sub(ql.mul(half)).sub(rh.mul(rl)));
+    let rl_s = rl.sub(half.mul(qh).mul(rl));
+    let (j, _) = split_k::<V>(zbits, 7);
+    let jc = V::iand(V::iadd(j, V::isplat(32)), V::isplat(127));
+    let (sh, sl) = (V::gather(&SIN_HI, j), V::gather(&SIN_LO, j));
+    let (ch, cl) = (V::gather(&SIN_HI, jc), V::gather(&SIN_LO, jc));
+    let half_q = V::splat(1.0).sub(half.mul(qh));
+    let eps = V::splat(SINCOS_EPS);
+    // sin x = S cos r + C sin r
+    //       = sh + ch rh - sh qh/2 + [sl cos r + cl rh + ch (rl + s3) + sh c4].
+    let (p1h, p1l) = two_prod(ch, rh);
+    let (p2h, p2l) = two_prod(sh, qh);
+    let (a, al) = two_sum(sh, p1h);
+    let (b, bl) = two_sum(a, zero.sub(half.mul(p2h)));
+    let low = al
+        .add(bl)
+        .add(p1l.sub(half.mul(p2l)))
+        .add(sl.mul(half_q).add(cl.mul(rh)))
+        .add(ch.mul(rl_s).add(sh.mul(c4)))
+        .add(ch.mul(s3));
+    let (su, sv) = (b.add(low.sub(eps)), b.add(low.add(eps)));
+    // cos x = C cos r - S sin r
+    //       = ch - sh rh - ch qh/2 + [cl cos r - sl rh - sh (rl + s3) + ch c4].
+    let (p3h, p3l) = two_prod(sh, rh);
+    let (p4h, p4l) = two_prod(ch, qh);
+    let (a, al) = two_sum(ch, zero.sub(p3h));
+    let (b, bl) = two_sum(a, zero.sub(half.mul(p4h)));
+    let low = al
+        .add(bl)
+        .sub(p3l.add(half.mul(p4l)))
+        .add(cl.mul(half_q).sub(sl.mul(rh)))
+        .add(ch.mul(c4).sub(sh.mul(rl_s)))
+        .sub(sh.mul(s3));
+    let (cu, cv) = (b.add(low.sub(eps)), b.add(low.add(eps)));
+    // NaN fails `abs_le`; x = 0 fails the sine's test (the interval straddles 0).
+    let ok = V::and(
+        x.abs_le(V::splat(SINCOS_KERNEL_MAX)),
+        V::and(su.eq(sv), cu.eq(cv)),
+    );
+    (sv, cv, ok)
+}
+
+/// `(sin x[i], cos x[i])` for the first `n` of `V::W` lanes at `x` into
+/// `out`, bit for bit [`super::sin_cos`].
+#[inline(always)]
+fn sin_cos_v<V: Simd>(x: &[f64], n: usize, out: &mut [(f64, f64)]) {
+    let (s, c, ok) = sin_cos_kernel(V::load(x));
+    let (mut sa, mut ca) = ([0.0; SINCOS_BATCH], [0.0; SINCOS_BATCH]);
+    s.store(&mut sa);
+    c.store(&mut ca);
+    for (i, o) in out[..n].iter_mut().enumerate() {
+        *o = (sa[i], ca[i]);
+    }
+    let mut bad = undecided::<V>(ok, n);
+    while bad != 0 {
+        let i = bad.trailing_zeros() as usize;
+        out[i] = super::sin_cos(x[i]);
+        bad &= bad - 1;
+    }
+}
+
+// ---------------------------------------------------------------- dispatch
+
+/// Which lane width this CPU runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Path {
+    /// 8 f64 lanes (AVX-512F with FMA).
+    Avx512,
+    /// 4 f64 lanes (AVX2 with FMA).
+    Avx2,
+    /// The scalar calls, one value at a time (no FMA, another
+    /// architecture, or the platform libm in use instead of CORE-MATH:
+    /// only a correctly rounded scalar function has unique bits to match).
+    Portable,
+}
+
+impl Path {
+    /// The widest path this CPU has (checked at run time, cached by std).
+    #[inline(always)]
+    pub fn detect() -> Path {
+        #[cfg(all(target_arch = "x86_64", feature = "core-math"))]
+        {
+            if std::arch::is_x86_feature_detected!("avx512f")
+                && std::arch::is_x86_feature_detected!("fma")
+            {
+                return Path::Avx512;
+            }
+            if std::arch::is_x86_feature_detected!("avx2")
+                && std::arch::is_x86_feature_detected!("fma")
+            {
+                return Path::Avx2;
+            }
+        }
+        Path::Portable
+    }
+
+    /// Every path this CPU can run, widest first (for tests and benches).
+    pub fn available() -> Vec<Path> {
+        let mut out = Vec::new();
+        match Path::detect() {
+            Path::Avx512 => out.extend([Path::Avx512, Path::Avx2]),
+            Path::Avx2 => out.push(Path::Avx2),
+            Path::Portable => {}
+        }
+        out.push(Path::Portable);
+        out
+    }
+}
+
+/// Arguments per call of [`sin_cos_batch`] (at least the rangefinders of any robot).
+pub const SINCOS_BATCH: usize = 8;
+
+/// `(sin x, cos x)` of the first `n` of `x` (n <= 8) into `out`, bit for
+/// bit [`super::sin_cos`], on `path`. Lanes past `n` are computed and
+/// dropped: fill them with a copy of a real argument, not 0 (0 takes the
+/// kernel's scalar fallback).
+///
+/// # Panics
+/// If `path` is one this CPU does not have (see [`Path::available`]), or
+/// `out` is shorter than `n`.
+#[inline]
+pub fn sin_cos_batch(path: Path, x: &[f64; SINCOS_BATCH], n: usize, out: &mut [(f64, f64)]) {
+    match path {
+        #[cfg(target_arch = "x86_64")]
+        Path::Avx512 => {
+            assert!(std::arch::is_x86_feature_detected!("avx512f"));
+            // SAFETY: AVX-512F (and FMA, which Path::Avx512 implies) checked.
+            unsafe { sin_cos_avx512(x, n, out) }
+        }
+        #[cfg(target_arch = "x86_64")]
+        Path::Avx2 => {
+            assert!(std::arch::is_x86_feature_detected!("avx2"));
+            // SAFETY: AVX2 (and FMA, which Path::Avx2 implies) checked.
+            unsafe { sin_cos_avx2(x, n, out) }
+        }
+        _ => {
+            for (o, &xi) in out[..n].iter_mut().zip(x) {
+                *o = super::sin_cos(xi);
+            }
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,fma")]
+unsafe fn sin_cos_avx512(x: &[f64; 8], n: usize, out: &mut [(f64, f64)]) {
+    sin_cos_v::<Avx512>(x, n, out);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn sin_cos_avx2(x: &[f64; 8], n: usize, out: &mut [(f64, f64)]) {
+    for half in 0..n.div_ceil(4) {
+        sin_cos_v::<Avx2>(&x[4 * half..], 4.min(n - 4 * half), &mut out[4 * half..]);
+    }
+}
+
+/// Arguments per call of [`exp_f32_batch`] and [`exp_batch`] (a brain's
+/// target columns, `crate::brain::MAX_TARGETS`).
+pub const EXP_BATCH: usize = 16;
+
+/// `f32(exp(x as f64))` of [`EXP_BATCH`] arguments, `W` lanes at a time:
+/// 8 (AVX-512) or 4 (AVX2), only inside a function compiled with those
+/// features; any other width makes one scalar call each.
+#[inline(always)]
+pub fn exp_f32_wide<const W: usize>(x: &[f32; EXP_BATCH]) -> [f32; EXP_BATCH] {
+    match W {
+        #[cfg(target_arch = "x86_64")]
+        8 => exp_f32_v::<Avx512, EXP_BATCH>(x),
+        #[cfg(target_arch = "x86_64")]
+        4 => exp_f32_v::<Avx2, EXP_BATCH>(x),
+        _ => x.map(|v| super::exp(v as f64) as f32),
+    }
+}
+
+/// `exp(x)` of [`EXP_BATCH`] arguments, `W` lanes at a time, as [`exp_f32_wide`].
+#[inline(always)]
+pub fn exp_wide<const W: usize>(x: &[f64; EXP_BATCH]) -> [f64; EXP_BATCH] {
+    match W {
+        #[cfg(target_arch = "x86_64")]
+        8 => exp_v::<Avx512, EXP_BATCH>(x),
+        #[cfg(target_arch = "x86_64")]
+        4 => exp_v::<Avx2, EXP_BATCH>(x),
+        _ => x.map(super::exp),
+    }
+}
+
+/// `f32(exp(x as f64))` of 16 arguments on `path`, bit for bit the scalar call.
+///
+/// # Panics
+/// If `path` is one this CPU does not have (see [`Path::available`]).
+pub fn exp_f32_batch(path: Path, x: &[f32; EXP_BATCH]) -> [f32; EXP_BATCH] {
+    match path {
+        #[cfg(target_arch = "x86_64")]
+        Path::Avx512 => {
+            assert!(std::arch::is_x86_feature_detected!("avx512f"));
+            // SAFETY: AVX-512F (and FMA, which Path::Avx512 implies) checked.
+            unsafe { exp_f32_avx512(x) }
+        }
+        #[cfg(target_arch = "x86_64")]
+        Path::Avx2 => {
+            assert!(std::arch::is_x86_feature_detected!("avx2"));
+            // SAFETY: AVX2 (and FMA, which Path::Avx2 implies) checked.
+            unsafe { exp_f32_avx2(x) }
+        }
+        _ => x.map(|v| super::exp(v as f64) as f32),
+    }
+}
+
+/// `exp(x)` of 16 arguments on `path`, bit for bit [`super::exp`].
+///
+/// # Panics
+/// If `path` is one this CPU does not have (see [`Path::available`]).
+pub fn exp_batch(path: Path, x: &[f64; EXP_BATCH]) -> [f64; EXP_BATCH] {
+    match path {
+        #[cfg(target_arch = "x86_64")]
+        Path::Avx512 => {
+            assert!(std::arch::is_x86_feature_detected!("avx512f"));
+            // SAFETY: AVX-512F (and FMA, which Path::Avx512 implies) checked.
+            unsafe { exp_avx512(x) }
+        }
+        #[cfg(target_arch = "x86_64")]
+        Path::Avx2 => {
+            assert!(std::arch::is_x86_feature_detected!("avx2"));
+            // SAFETY: AVX2 (and FMA, which Path::Avx2 implies) checked.
+            unsafe { exp_avx2(x) }
+        }
+        _ => x.map(super::exp),
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,fma")]
+unsafe fn exp_f32_avx512(x: &[f32; EXP_BATCH]) -> [f32; EXP_BATCH] {
+    exp_f32_wide::<8>(x)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn exp_f32_avx2(x: &[f32; EXP_BATCH]) -> [f32; EXP_BATCH] {
+    exp_f32_wide::<4>(x)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,fma")]
+unsafe fn exp_avx512(x: &[f64; EXP_BATCH]) -> [f64; EXP_BATCH] {
+    exp_wide::<8>(x)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn exp_avx2(x: &[f64; EXP_BATCH]) -> [f64; EXP_BATCH] {
+    exp_wide::<4>(x)
+}
+
+#[cfg(test)]
+mod tests;
