@@ -272,10 +272,10 @@ impl<N: Scalar> Brain<N> {
                     }
                 }
             } else {
-                // Every column at once: the padding columns compute a
+                // The pass's columns at once: padding columns compute a
                 // sigmoid nobody reads, cheaper than a scalar call.
                 let sums: [N; MAX_TARGETS] = std::array::from_fn(|t| acc[t] + self.bias[t]);
-                let v = N::sigmoid_batch::<W>(&sums);
+                let v = N::sigmoid_batch::<W>(&sums, cols);
                 self.hidden[..n_hidden].copy_from_slice(&v[..n_hidden]);
                 if last {
                     let (t0, t1) = (n_hidden, self.n_targets);

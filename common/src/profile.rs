@@ -50,12 +50,13 @@ pub trait Scalar:
     fn sine(self) -> Self;
     /// Substrate neuron activation, `1/(1+exp(-4.9x))`.
     fn sigmoid(self) -> Self;
-    /// [`Scalar::sigmoid`] of [`EXP_BATCH`] values with the lane `exp`, `W`
-    /// lanes at a time (`crate::math::lanes`; W = 0: one scalar call each),
-    /// with exactly the bits of the scalar formula. Width 4 or 8 belongs
-    /// inside a function compiled with AVX2+FMA or AVX-512 (elsewhere the
-    /// result is the same, only slow).
-    fn sigmoid_batch<const W: usize>(v: &[Self; EXP_BATCH]) -> [Self; EXP_BATCH];
+    /// [`Scalar::sigmoid`] of the first `n` of [`EXP_BATCH`] values (at
+    /// least: the rest are unspecified) with the lane `exp`, `W` lanes at a
+    /// time (`crate::math::lanes`; W = 0: one scalar call each), with
+    /// exactly the bits of the scalar formula. Width 4 or 8 belongs inside a
+    /// function compiled with AVX2+FMA or AVX-512 (elsewhere the result is
+    /// the same, only slow).
+    fn sigmoid_batch<const W: usize>(v: &[Self; EXP_BATCH], n: usize) -> [Self; EXP_BATCH];
 }
 
 /// Slope of both sigmoids (`docs/spec/evolution.md` sections 1 and 2).
@@ -98,11 +99,11 @@ impl Scalar for f64 {
         1.0 / (1.0 + math::exp(-SIGMOID_SLOPE * self))
     }
     #[inline(always)]
-    fn sigmoid_batch<const W: usize>(v: &[Self; EXP_BATCH]) -> [Self; EXP_BATCH] {
+    fn sigmoid_batch<const W: usize>(v: &[Self; EXP_BATCH], n: usize) -> [Self; EXP_BATCH] {
         if W == 0 {
             return v.map(Scalar::sigmoid);
         }
-        let e = lanes::exp_wide::<W>(&v.map(|x| -SIGMOID_SLOPE * x));
+        let e = lanes::exp_wide::<W>(&v.map(|x| -SIGMOID_SLOPE * x), n);
         e.map(|e| 1.0 / (1.0 + e))
     }
 }
@@ -149,11 +150,11 @@ impl Scalar for f32 {
     }
     /// The same f32 operations around the lane `f32(exp(f64))`.
     #[inline(always)]
-    fn sigmoid_batch<const W: usize>(v: &[Self; EXP_BATCH]) -> [Self; EXP_BATCH] {
+    fn sigmoid_batch<const W: usize>(v: &[Self; EXP_BATCH], n: usize) -> [Self; EXP_BATCH] {
         if W == 0 {
             return v.map(Scalar::sigmoid);
         }
-        let e = lanes::exp_f32_wide::<W>(&v.map(|x| -(SIGMOID_SLOPE as f32) * x));
+        let e = lanes::exp_f32_wide::<W>(&v.map(|x| -(SIGMOID_SLOPE as f32) * x), n);
         e.map(|e| 1.0f32 / (1.0f32 + e))
     }
 }

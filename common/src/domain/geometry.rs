@@ -5,6 +5,13 @@
 //! goldens depend on it; parry2d-f64 computes the same quantities with other
 //! operation orders (and so other last bits), so it serves as the
 //! independent check in this module's tests rather than in the hot loop.
+//! [`ray_readings`] runs a robot's rays in SIMD lanes with the same
+//! operations per lane.
+
+use crate::math::lanes::{Path, SINCOS_BATCH};
+use crate::math::simd::Simd;
+#[cfg(target_arch = "x86_64")]
+use crate::math::simd::{Avx2, Avx512};
 
 /// A 2-D point (f64 in both profiles).
 pub type Point = (f64, f64);
@@ -81,6 +88,118 @@ pub fn ray_reading(walls: &[Wall], p: Point, q: Point, range: f64) -> f64 {
                 reading = dist;
             }
         }
+    }
+    reading
+}
+
+/// [`ray_reading`] of up to [`SINCOS_BATCH`] rays from `p` at once, ray i
+/// ending at `p + offsets[i]`, into `out[i]`: the rays in SIMD lanes, each
+/// lane doing [`ray_reading`]'s operations in its order (no fused
+/// multiply-add), so the bits are the same; the `r` early-out becomes a
+/// mask, which selects the same walls.
+///
+/// # Panics
+/// With more offsets than [`SINCOS_BATCH`] or a shorter `out`.
+#[inline]
+pub fn ray_readings(walls: &[Wall], p: Point, offsets: &[(f64, f64)], range: f64, out: &mut [f64]) {
+    ray_readings_on(Path::detect_arithmetic(), walls, p, offsets, range, out);
+}
+
+/// [`ray_readings`] on a given path (the tests run every path the CPU has).
+///
+/// # Panics
+/// As [`ray_readings`], or if the CPU lacks the path.
+pub fn ray_readings_on(
+    path: Path,
+    walls: &[Wall],
+    p: Point,
+    offsets: &[(f64, f64)],
+    range: f64,
+    out: &mut [f64],
+) {
+    let n = offsets.len();
+    assert!(n <= SINCOS_BATCH && out.len() >= n);
+    let mut ex = [p.0 + offsets[0].0; SINCOS_BATCH];
+    let mut ey = [p.1 + offsets[0].1; SINCOS_BATCH];
+    for (i, &(dx, dy)) in offsets.iter().enumerate() {
+        ex[i] = p.0 + dx;
+        ey[i] = p.1 + dy;
+    }
+    match path {
+        #[cfg(target_arch = "x86_64")]
+        Path::Avx512 => {
+            assert!(std::arch::is_x86_feature_detected!("avx512f"));
+            // SAFETY: AVX-512F checked (FMA is implied by the path).
+            unsafe { ray_readings_avx512(walls, p, &ex, &ey, range, &mut out[..n]) }
+        }
+        #[cfg(target_arch = "x86_64")]
+        Path::Avx2 => {
+            assert!(std::arch::is_x86_feature_detected!("avx2"));
+            // SAFETY: AVX2 checked (FMA is implied by the path).
+            unsafe { ray_readings_avx2(walls, p, &ex, &ey, range, &mut out[..n]) }
+        }
+        _ => {
+            for (o, (&x, &y)) in out[..n].iter_mut().zip(ex.iter().zip(&ey)) {
+                *o = ray_reading(walls, p, (x, y), range);
+            }
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,fma")]
+unsafe fn ray_readings_avx512(
+    walls: &[Wall],
+    p: Point,
+    ex: &[f64; 8],
+    ey: &[f64; 8],
+    range: f64,
+    out: &mut [f64],
+) {
+    let mut r = [0.0; 8];
+    ray_readings_v::<Avx512>(walls, p, ex, ey, range).store(&mut r);
+    out.copy_from_slice(&r[..out.len()]);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn ray_readings_avx2(
+    walls: &[Wall],
+    p: Point,
+    ex: &[f64; 8],
+    ey: &[f64; 8],
+    range: f64,
+    out: &mut [f64],
+) {
+    let mut r = [0.0; 8];
+    ray_readings_v::<Avx2>(walls, p, &ex[..4], &ey[..4], range).store(&mut r);
+    if out.len() > 4 {
+        ray_readings_v::<Avx2>(walls, p, &ex[4..], &ey[4..], range).store(&mut r[4..]);
+    }
+    out.copy_from_slice(&r[..out.len()]);
+}
+
+/// [`ray_reading`] in `V::W` lanes: lane i is the ray from `p` to `(ex[i], ey[i])`.
+#[inline(always)]
+fn ray_readings_v<V: Simd>(walls: &[Wall], p: Point, ex: &[f64], ey: &[f64], range: f64) -> V {
+    let (c, d) = (p, (V::load(ex), V::load(ey)));
+    let (dcx, dcy) = (d.0.sub(V::splat(c.0)), d.1.sub(V::splat(c.1)));
+    let (zero, one) = (V::splat(0.0), V::splat(1.0));
+    let (px, py) = (V::splat(p.0), V::splat(p.1));
+    let mut reading = V::splat(range);
+    for w in walls {
+        let (a, b) = (w.a, w.b);
+        let (bax, bay) = (V::splat(b.0 - a.0), V::splat(b.1 - a.1));
+        let (acx, acy) = (V::splat(a.0 - c.0), V::splat(a.1 - c.1));
+        // bot = 0 gives r = +-inf or NaN, which fails 0 < r < 1 as the scalar skip does.
+        let bot = bax.mul(dcy).sub(bay.mul(dcx));
+        let r = acy.mul(dcx).sub(acx.mul(dcy)).div(bot);
+        let s = V::splat((a.1 - c.1) * (b.0 - a.0) - (a.0 - c.0) * (b.1 - a.1)).div(bot);
+        let hit = (V::splat(a.0).add(r.mul(bax)), V::splat(a.1).add(r.mul(bay)));
+        let (dx, dy) = (px.sub(hit.0), py.sub(hit.1));
+        let dist = dx.mul(dx).add(dy.mul(dy)).sqrt();
+        let inside = V::and(V::and(r.gt(zero), one.gt(r)), V::and(s.gt(zero), one.gt(s)));
+        reading = V::select(V::and(inside, dist.lt(reading)), dist, reading);
     }
     reading
 }
@@ -358,6 +477,22 @@ mod tests {
                     "p={p:?} t={t}"
                 );
                 assert_eq!(collides(near, p, radius), collides(walls, p, radius));
+                // A fan of 1 to 8 rays in lanes, on every path, has each ray's bits.
+                let fan = 1 + k % SINCOS_BATCH;
+                let offsets: Vec<(f64, f64)> = (0..fan)
+                    .map(|i| {
+                        let a = t + i as f64 * 0.5;
+                        (a.cos() * range, a.sin() * range)
+                    })
+                    .collect();
+                for path in Path::available_arithmetic() {
+                    let mut got = [0.0; SINCOS_BATCH];
+                    ray_readings_on(path, near, p, &offsets, range, &mut got[..fan]);
+                    for (i, &(dx, dy)) in offsets.iter().enumerate() {
+                        let want = ray_reading(near, p, (p.0 + dx, p.1 + dy), range);
+                        assert_eq!(got[i].to_bits(), want.to_bits(), "{path:?} p={p:?} ray {i}");
+                    }
+                }
             }
             assert!(culled > 0, "the grid culls nothing");
         }

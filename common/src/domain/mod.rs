@@ -41,8 +41,8 @@ pub fn range_input<N: Scalar>(d: f64, radius: f64, scale: f64) -> N {
 /// Most rangefinders of any robot (the patrol robot's six, `docs/spec/domains.md` section 2).
 pub const MAX_RANGEFINDERS: usize = 6;
 const _: () = assert!(
-    MAX_RANGEFINDERS <= lanes::SINCOS_BATCH,
-    "one lane batch per ray fan"
+    MAX_RANGEFINDERS < lanes::SINCOS_BATCH,
+    "one lane batch holds the move's angle and a ray fan"
 );
 
 /// The last sines and cosines a body computed, by the heading's bits: the
@@ -58,6 +58,9 @@ struct TrigMemo {
     ray_key: Option<u64>,
     /// Per rangefinder (cos(h + a) * range, sin(h + a) * range).
     rays: [(f64, f64); MAX_RANGEFINDERS],
+    /// The robot's ray angles and range, once sensing has given them (so a
+    /// move can compute the next step's rays in the same lanes as its own).
+    fan: Option<([f64; MAX_RANGEFINDERS], usize, f64)>,
 }
 
 /// Step 1's rangefinders, shared by both robots: each ray from the body at
@@ -79,8 +82,16 @@ pub fn rangefinders<N: Scalar>(
         inputs[..angles.len()].fill(range_input(range, radius, scale));
         return;
     }
-    for (i, &(dx, dy)) in body.ray_offsets(angles, range).iter().enumerate() {
-        let d = geometry::ray_reading(walls, p, (p.0 + dx, p.1 + dy), range);
+    let mut d = [0.0; MAX_RANGEFINDERS];
+    let n = angles.len();
+    geometry::ray_readings(
+        walls,
+        p,
+        body.ray_offsets(angles, range),
+        range,
+        &mut d[..n],
+    );
+    for (i, &d) in d[..n].iter().enumerate() {
         inputs[i] = range_input(d, radius, scale);
     }
 }
@@ -122,6 +133,7 @@ impl Body {
                 move_cs: (0.0, 0.0),
                 ray_key: None,
                 rays: [(0.0, 0.0); MAX_RANGEFINDERS],
+                fan: None,
             },
         }
     }
@@ -140,6 +152,11 @@ impl Body {
     pub fn ray_offsets(&mut self, angles: &[f64], range: f64) -> &[(f64, f64)] {
         let key = self.h.to_bits();
         if self.memo.ray_key != Some(key) {
+            if self.memo.fan.is_none() {
+                let mut fan = [0.0; MAX_RANGEFINDERS];
+                fan[..angles.len()].copy_from_slice(angles);
+                self.memo.fan = Some((fan, angles.len(), range));
+            }
             // All the rays' angles in SIMD lanes (same bits as one call each);
             // the unused lanes repeat the first angle.
             let n = angles.len();
@@ -157,6 +174,41 @@ impl Body {
         &self.memo.rays[..angles.len()]
     }
 
+    /// The move's (cos h, sin h) for the current heading; when the robot's
+    /// ray fan is known, the next step's rays (from the wrapped heading)
+    /// are computed in the same lanes, so sensing finds them in the memo.
+    #[inline]
+    fn move_cos_sin(&mut self) -> (f64, f64) {
+        let key = self.h.to_bits();
+        if self.memo.move_key != Some(key) {
+            let mut x = [self.h; lanes::SINCOS_BATCH];
+            let mut n = 1;
+            let next = wrap(self.h);
+            let fan = self
+                .memo
+                .fan
+                .filter(|_| self.memo.ray_key != Some(next.to_bits()));
+            if let Some((angles, k, _)) = fan {
+                for (x, &a) in x[1..].iter_mut().zip(&angles[..k]) {
+                    *x = next + a;
+                }
+                n += k;
+            }
+            let mut sc = [(0.0, 0.0); lanes::SINCOS_BATCH];
+            lanes::sin_cos_batch(lanes::Path::detect(), &x, n, &mut sc);
+            let (sin, cos) = sc[0];
+            self.memo.move_cs = (cos, sin);
+            self.memo.move_key = Some(key);
+            if let Some((_, k, range)) = fan {
+                for (o, &(sin, cos)) in self.memo.rays.iter_mut().zip(&sc[1..=k]) {
+                    *o = (cos * range, sin * range);
+                }
+                self.memo.ray_key = Some(next.to_bits());
+            }
+        }
+        self.memo.move_cs
+    }
+
     /// Steps 4 and 5 of section 1: move with this step's v and turned h
     /// (`dt_move` = the profile's dt), wrap h, and undo the move on
     /// contact with a wall. Returns whether it collided.
@@ -164,13 +216,7 @@ impl Body {
     #[inline(never)]
     pub fn advance(&mut self, dt_move: f64, walls: &WallGrid, radius: f64) -> bool {
         let (ox, oy) = (self.x, self.y);
-        let key = self.h.to_bits();
-        if self.memo.move_key != Some(key) {
-            let (sin, cos) = crate::math::sin_cos(self.h);
-            self.memo.move_cs = (cos, sin);
-            self.memo.move_key = Some(key);
-        }
-        let (c, s) = self.memo.move_cs;
+        let (c, s) = self.move_cos_sin();
         self.x += (c * self.v) * dt_move;
         self.y += (s * self.v) * dt_move;
         self.h = wrap(self.h);

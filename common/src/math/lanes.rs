@@ -180,12 +180,12 @@ fn exp_f32_kernel<V: Simd>(x: V) -> (V, V::M) {
     (v, V::or(V::or(inf, zero), V::and(x.eq(x), lo.eq(hi))))
 }
 
-/// `f32(exp(x as f64))` of `N` arguments (a multiple of `V::W`), bit for
-/// bit the scalar call.
+/// `f32(exp(x as f64))` of the first `n` of `N` arguments (`N` a multiple
+/// of `V::W`; the rest are left 0), bit for bit the scalar call.
 #[inline(always)]
-fn exp_f32_v<V: Simd, const N: usize>(x: &[f32; N]) -> [f32; N] {
+fn exp_f32_v<V: Simd, const N: usize>(x: &[f32; N], n: usize) -> [f32; N] {
     let mut out = [0.0f32; N];
-    for c in (0..N).step_by(V::W) {
+    for c in (0..n.min(N)).step_by(V::W) {
         let (v, ok) = exp_f32_kernel(V::load_f32(&x[c..]));
         v.store_f32(&mut out[c..]);
         let mut bad = undecided::<V>(ok, V::W);
@@ -260,11 +260,12 @@ fn exp_kernel<V: Simd>(x: V) -> (V, V::M) {
     (res, V::or(V::or(inf, zero), V::and(inside, u.eq(v))))
 }
 
-/// `exp(x)` of `N` arguments (a multiple of `V::W`), bit for bit [`super::exp`].
+/// `exp(x)` of the first `n` of `N` arguments (as [`exp_f32_v`]), bit for
+/// bit [`super::exp`].
 #[inline(always)]
-fn exp_v<V: Simd, const N: usize>(x: &[f64; N]) -> [f64; N] {
+fn exp_v<V: Simd, const N: usize>(x: &[f64; N], n: usize) -> [f64; N] {
     let mut out = [0.0f64; N];
-    for c in (0..N).step_by(V::W) {
+    for c in (0..n.min(N)).step_by(V::W) {
         let (v, ok) = exp_kernel(V::load(&x[c..]));
         v.store(&mut out[c..]);
         let mut bad = undecided::<V>(ok, V::W);
@@ -413,6 +414,39 @@ impl Path {
         Path::Portable
     }
 
+    /// The widest path for lane *arithmetic* (no transcendental: add,
+    /// multiply, divide, square root are correctly rounded everywhere, so
+    /// this does not depend on the libm in use).
+    #[inline(always)]
+    pub fn detect_arithmetic() -> Path {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx512f")
+                && std::arch::is_x86_feature_detected!("fma")
+            {
+                return Path::Avx512;
+            }
+            if std::arch::is_x86_feature_detected!("avx2")
+                && std::arch::is_x86_feature_detected!("fma")
+            {
+                return Path::Avx2;
+            }
+        }
+        Path::Portable
+    }
+
+    /// Every arithmetic path this CPU can run, widest first (for tests).
+    pub fn available_arithmetic() -> Vec<Path> {
+        let mut out = Vec::new();
+        match Path::detect_arithmetic() {
+            Path::Avx512 => out.extend([Path::Avx512, Path::Avx2]),
+            Path::Avx2 => out.push(Path::Avx2),
+            Path::Portable => {}
+        }
+        out.push(Path::Portable);
+        out
+    }
+
     /// Every path this CPU can run, widest first (for tests and benches).
     pub fn available() -> Vec<Path> {
         let mut out = Vec::new();
@@ -478,28 +512,29 @@ unsafe fn sin_cos_avx2(x: &[f64; 8], n: usize, out: &mut [(f64, f64)]) {
 /// target columns, `crate::brain::MAX_TARGETS`).
 pub const EXP_BATCH: usize = 16;
 
-/// `f32(exp(x as f64))` of [`EXP_BATCH`] arguments, `W` lanes at a time:
-/// 8 (AVX-512) or 4 (AVX2), only inside a function compiled with those
-/// features; any other width makes one scalar call each.
+/// `f32(exp(x as f64))` of the first `n` of [`EXP_BATCH`] arguments (at
+/// least; the rest may be 0), `W` lanes at a time: 8 (AVX-512) or 4 (AVX2),
+/// only inside a function compiled with those features; any other width
+/// makes one scalar call each.
 #[inline(always)]
-pub fn exp_f32_wide<const W: usize>(x: &[f32; EXP_BATCH]) -> [f32; EXP_BATCH] {
+pub fn exp_f32_wide<const W: usize>(x: &[f32; EXP_BATCH], n: usize) -> [f32; EXP_BATCH] {
     match W {
         #[cfg(target_arch = "x86_64")]
-        8 => exp_f32_v::<Avx512, EXP_BATCH>(x),
+        8 => exp_f32_v::<Avx512, EXP_BATCH>(x, n),
         #[cfg(target_arch = "x86_64")]
-        4 => exp_f32_v::<Avx2, EXP_BATCH>(x),
+        4 => exp_f32_v::<Avx2, EXP_BATCH>(x, n),
         _ => x.map(|v| super::exp(v as f64) as f32),
     }
 }
 
-/// `exp(x)` of [`EXP_BATCH`] arguments, `W` lanes at a time, as [`exp_f32_wide`].
+/// `exp(x)` of the first `n` of [`EXP_BATCH`] arguments, as [`exp_f32_wide`].
 #[inline(always)]
-pub fn exp_wide<const W: usize>(x: &[f64; EXP_BATCH]) -> [f64; EXP_BATCH] {
+pub fn exp_wide<const W: usize>(x: &[f64; EXP_BATCH], n: usize) -> [f64; EXP_BATCH] {
     match W {
         #[cfg(target_arch = "x86_64")]
-        8 => exp_v::<Avx512, EXP_BATCH>(x),
+        8 => exp_v::<Avx512, EXP_BATCH>(x, n),
         #[cfg(target_arch = "x86_64")]
-        4 => exp_v::<Avx2, EXP_BATCH>(x),
+        4 => exp_v::<Avx2, EXP_BATCH>(x, n),
         _ => x.map(super::exp),
     }
 }
@@ -551,25 +586,25 @@ pub fn exp_batch(path: Path, x: &[f64; EXP_BATCH]) -> [f64; EXP_BATCH] {
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,fma")]
 unsafe fn exp_f32_avx512(x: &[f32; EXP_BATCH]) -> [f32; EXP_BATCH] {
-    exp_f32_wide::<8>(x)
+    exp_f32_wide::<8>(x, EXP_BATCH)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn exp_f32_avx2(x: &[f32; EXP_BATCH]) -> [f32; EXP_BATCH] {
-    exp_f32_wide::<4>(x)
+    exp_f32_wide::<4>(x, EXP_BATCH)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,fma")]
 unsafe fn exp_avx512(x: &[f64; EXP_BATCH]) -> [f64; EXP_BATCH] {
-    exp_wide::<8>(x)
+    exp_wide::<8>(x, EXP_BATCH)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn exp_avx2(x: &[f64; EXP_BATCH]) -> [f64; EXP_BATCH] {
-    exp_wide::<4>(x)
+    exp_wide::<4>(x, EXP_BATCH)
 }
 
 #[cfg(test)]

@@ -18,7 +18,7 @@
 //! them; with the platform libm the lane functions are the scalar calls).
 
 pub mod lanes;
-mod simd;
+pub(crate) mod simd;
 mod tables;
 
 /// e^x, as the platform's libm computes it.

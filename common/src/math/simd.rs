@@ -8,16 +8,17 @@
 //! their width at compile time rather than at run time.
 //!
 //! Safety: every intrinsic here needs its CPU feature. Values of these
-//! types are created only inside the `#[target_feature]` functions of
-//! `super::lanes`, which are entered only after `Path::detect` (or an
-//! explicit check) found the features; the module is private to `math`.
+//! types are created only inside `#[target_feature]` functions (in
+//! `super::lanes` and `crate::domain::geometry`), which are entered only
+//! after `Path::detect` (or an explicit check) found the features; the
+//! module is private to the crate.
 #![allow(unsafe_code)]
 
 #[cfg(target_arch = "x86_64")]
 use std::arch::x86_64::*;
 
 /// A vector of f64 lanes with its mask and 64-bit integer types.
-pub(super) trait Simd: Copy {
+pub(crate) trait Simd: Copy {
     /// Lanes per vector.
     const W: usize;
     /// A per-lane condition.
@@ -37,6 +38,8 @@ pub(super) trait Simd: Copy {
     fn add(self, o: Self) -> Self;
     fn sub(self, o: Self) -> Self;
     fn mul(self, o: Self) -> Self;
+    fn div(self, o: Self) -> Self;
+    fn sqrt(self) -> Self;
     /// `self * b + c` with one rounding.
     fn fma(self, b: Self, c: Self) -> Self;
     /// Lane-wise minimum; a NaN in `self` gives `o`.
@@ -74,7 +77,7 @@ pub(super) trait Simd: Copy {
 /// Four f64 lanes, AVX2 and FMA.
 #[cfg(target_arch = "x86_64")]
 #[derive(Clone, Copy)]
-pub(super) struct Avx2(__m256d);
+pub(crate) struct Avx2(__m256d);
 
 // SAFETY (every `unsafe` block in this impl): AVX2 and FMA were detected
 // before any value of this type exists (module docs); slices are checked
@@ -123,6 +126,14 @@ impl Simd for Avx2 {
     #[inline(always)]
     fn mul(self, o: Self) -> Self {
         unsafe { Avx2(_mm256_mul_pd(self.0, o.0)) }
+    }
+    #[inline(always)]
+    fn div(self, o: Self) -> Self {
+        unsafe { Avx2(_mm256_div_pd(self.0, o.0)) }
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        unsafe { Avx2(_mm256_sqrt_pd(self.0)) }
     }
     #[inline(always)]
     fn fma(self, b: Self, c: Self) -> Self {
@@ -210,7 +221,7 @@ impl Simd for Avx2 {
 /// Eight f64 lanes, AVX-512F (with DQ and VL) and FMA.
 #[cfg(target_arch = "x86_64")]
 #[derive(Clone, Copy)]
-pub(super) struct Avx512(__m512d);
+pub(crate) struct Avx512(__m512d);
 
 // SAFETY (every `unsafe` block in this impl): AVX-512F, DQ, VL and FMA
 // were detected before any value of this type exists (module docs); slices
@@ -259,6 +270,14 @@ impl Simd for Avx512 {
     #[inline(always)]
     fn mul(self, o: Self) -> Self {
         unsafe { Avx512(_mm512_mul_pd(self.0, o.0)) }
+    }
+    #[inline(always)]
+    fn div(self, o: Self) -> Self {
+        unsafe { Avx512(_mm512_div_pd(self.0, o.0)) }
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        unsafe { Avx512(_mm512_sqrt_pd(self.0)) }
     }
     #[inline(always)]
     fn fma(self, b: Self, c: Self) -> Self {
