@@ -37,7 +37,7 @@ count() { # domain method pattern -> instructions collected
 
 echo "| domain | method | robot-steps | instr/robot-step | decode | sensing | brain | move+collide | other |"
 echo "|---|---|---:|---:|---:|---:|---:|---:|---:|"
-for dm in team_patrol:1M team_patrol:3M lone_patrol:1M lone_patrol:3M dual_task:1M dual_task:3M two_rooms:1M two_rooms:3M; do
+for dm in ${MBH_CALLGRIND_CASES:-team_patrol:1M team_patrol:3M lone_patrol:1M lone_patrol:3M dual_task:1M dual_task:3M two_rooms:1M two_rooms:3M}; do
   d=${dm%%:*}; m=${dm##*:}
   declare -A c=()
   for kv in "${COMPONENTS[@]}"; do

@@ -64,6 +64,7 @@ pub struct Brain<N> {
     offsets: Vec<u32>,
     src: Vec<u16>,
     w: Vec<N>,
+    /// Hidden neuron values (those past `n_hidden` are unused and unspecified).
     hidden: [N; MAX_HIDDEN],
     /// left, forward, right, preference.
     out: [N; 4],
@@ -276,10 +277,13 @@ impl<N: Scalar> Brain<N> {
                 // sigmoid nobody reads, cheaper than a scalar call.
                 let sums: [N; MAX_TARGETS] = std::array::from_fn(|t| acc[t] + self.bias[t]);
                 let v = N::sigmoid_batch::<W>(&sums, cols);
-                self.hidden[..n_hidden].copy_from_slice(&v[..n_hidden]);
+                // Fixed-length copies (no memcpy call): hidden values past
+                // n_hidden are never read; outputs past the targets stay 0.
+                self.hidden.copy_from_slice(&v[..MAX_HIDDEN]);
                 if last {
-                    let (t0, t1) = (n_hidden, self.n_targets);
-                    self.out[..t1 - t0].copy_from_slice(&v[t0..t1]);
+                    let k = self.n_targets - n_hidden;
+                    self.out =
+                        std::array::from_fn(|i| if i < k { v[n_hidden + i] } else { N::ZERO });
                 }
             }
         }
@@ -448,8 +452,14 @@ mod tests {
                         "{path:?}"
                     );
                     assert_eq!(
-                        brain.hidden.map(|v| v.to_f64().to_bits()),
-                        dense.hidden.map(|v| v.to_f64().to_bits()),
+                        brain.hidden[..n_hidden]
+                            .iter()
+                            .map(|v| v.to_f64().to_bits())
+                            .collect::<Vec<_>>(),
+                        dense.hidden[..n_hidden]
+                            .iter()
+                            .map(|v| v.to_f64().to_bits())
+                            .collect::<Vec<_>>(),
                         "{path:?}"
                     );
                 }

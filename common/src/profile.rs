@@ -425,7 +425,8 @@ impl Profile for Original {
         let a = (-h as f32) as f64;
         let ox = g.0.trunc() - p.0;
         let oy = g.1.trunc() - p.1;
-        let (sa, ca) = (math::sin(a), math::cos(a));
+        // One CORE-MATH sincos: the bits of the separate sin and cos calls.
+        let (sa, ca) = math::sin_cos(a);
         let x = ca * ox - sa * oy;
         let y = sa * ox + ca * oy;
         let x = ((x + p.0) - (p.0 as f32) as f64) as f32;

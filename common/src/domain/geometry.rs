@@ -158,7 +158,9 @@ unsafe fn ray_readings_avx512(
 ) {
     let mut r = [0.0; 8];
     ray_readings_v::<Avx512>(walls, p, ex, ey, range).store(&mut r);
-    out.copy_from_slice(&r[..out.len()]);
+    for (o, &v) in out.iter_mut().zip(&r) {
+        *o = v;
+    }
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -176,7 +178,9 @@ unsafe fn ray_readings_avx2(
     if out.len() > 4 {
         ray_readings_v::<Avx2>(walls, p, &ex[4..], &ey[4..], range).store(&mut r[4..]);
     }
-    out.copy_from_slice(&r[..out.len()]);
+    for (o, &v) in out.iter_mut().zip(&r) {
+        *o = v;
+    }
 }
 
 /// [`ray_reading`] in `V::W` lanes: lane i is the ray from `p` to `(ex[i], ey[i])`.
@@ -247,8 +251,9 @@ fn segment_distance(w: &Wall, p: Point) -> f64 {
 }
 
 /// Wall culling: a grid over the arena whose cells list, in the walls'
-/// order, only the walls that a ray of length `reach` or a disc of radius at
-/// most `reach` from a point in the cell can touch.
+/// order, only the walls that a ray of length `reach` from a point in the
+/// cell can touch, and apart the (fewer) walls a disc of radius at most
+/// `disc_reach` can touch.
 ///
 /// Exact: [`ray_reading`] takes the minimum of the hits closer than the
 /// range, and [`collides`] asks whether any wall touches, so a wall that no
@@ -265,11 +270,16 @@ pub struct WallGrid {
     /// CSR offsets into `near`, one more than the cells, row by row.
     offsets: Vec<u32>,
     near: Vec<Wall>,
+    /// The same for discs (collisions), whose reach is shorter than a ray's.
+    disc_offsets: Vec<u32>,
+    near_disc: Vec<Wall>,
 }
 
 impl WallGrid {
-    /// The grid of `walls` for tests out to `reach`, with square cells of side `cell`.
-    pub fn new(walls: &[Wall], reach: f64, cell: f64) -> WallGrid {
+    /// The grid of `walls` for rays out to `reach` and discs of radius
+    /// `disc_reach`, with square cells of side `cell`.
+    pub fn new(walls: &[Wall], reach: f64, disc_reach: f64, cell: f64) -> WallGrid {
+        let reach = reach.max(disc_reach);
         let (mut lo, mut hi) = (
             (f64::INFINITY, f64::INFINITY),
             (f64::NEG_INFINITY, f64::NEG_INFINITY),
@@ -289,6 +299,8 @@ impl WallGrid {
                 ny: 0,
                 offsets: vec![0],
                 near: Vec::new(),
+                disc_offsets: vec![0],
+                near_disc: Vec::new(),
             };
         }
         // Past the walls' box by the reach, every cell would list nothing
@@ -297,20 +309,23 @@ impl WallGrid {
         let nx = ((hi.0 + reach - origin.0) / cell).ceil() as usize + 1;
         let ny = ((hi.1 + reach - origin.1) / cell).ceil() as usize + 1;
         let half_diagonal = cell * std::f64::consts::SQRT_2 / 2.0;
-        let mut offsets = vec![0u32];
-        let mut near = Vec::new();
+        let (mut offsets, mut disc_offsets) = (vec![0u32], vec![0u32]);
+        let (mut near, mut near_disc) = (Vec::new(), Vec::new());
         for j in 0..ny {
             for i in 0..nx {
                 let c = (
                     origin.0 + (i as f64 + 0.5) * cell,
                     origin.1 + (j as f64 + 0.5) * cell,
                 );
-                near.extend(
-                    walls
-                        .iter()
-                        .filter(|w| segment_distance(w, c) <= reach + half_diagonal + CULL_MARGIN),
-                );
+                let within = |r: f64| {
+                    move |w: &&Wall| segment_distance(w, c) <= r + half_diagonal + CULL_MARGIN
+                };
+                let start = near.len();
+                near.extend(walls.iter().filter(within(reach)));
                 offsets.push(near.len() as u32);
+                // A subset of the ray list (disc_reach <= reach), in its order.
+                near_disc.extend(near[start..].iter().filter(within(disc_reach)));
+                disc_offsets.push(near_disc.len() as u32);
             }
         }
         WallGrid {
@@ -321,20 +336,38 @@ impl WallGrid {
             ny,
             offsets,
             near,
+            disc_offsets,
+            near_disc,
         }
     }
 
-    /// The walls a test from `p` must look at.
+    /// The cell of `p`, if inside the grid.
     #[inline(always)]
-    pub fn near(&self, p: Point) -> &[Wall] {
+    fn cell_of(&self, p: Point) -> Option<usize> {
         let fx = (p.0 - self.origin.0) / self.cell;
         let fy = (p.1 - self.origin.1) / self.cell;
         // Also false for NaN.
-        if fx >= 0.0 && fy >= 0.0 && fx < self.nx as f64 && fy < self.ny as f64 {
-            let k = fy as usize * self.nx + fx as usize;
-            &self.near[self.offsets[k] as usize..self.offsets[k + 1] as usize]
-        } else {
-            &self.all
+        (fx >= 0.0 && fy >= 0.0 && fx < self.nx as f64 && fy < self.ny as f64)
+            .then(|| fy as usize * self.nx + fx as usize)
+    }
+
+    /// The walls a ray from `p` must look at.
+    #[inline(always)]
+    pub fn near(&self, p: Point) -> &[Wall] {
+        match self.cell_of(p) {
+            Some(k) => &self.near[self.offsets[k] as usize..self.offsets[k + 1] as usize],
+            None => &self.all,
+        }
+    }
+
+    /// The walls a disc at `p` (of at most the grid's disc reach) must look at.
+    #[inline(always)]
+    pub fn near_disc(&self, p: Point) -> &[Wall] {
+        match self.cell_of(p) {
+            Some(k) => {
+                &self.near_disc[self.disc_offsets[k] as usize..self.disc_offsets[k + 1] as usize]
+            }
+            None => &self.all,
         }
     }
 }
@@ -444,13 +477,13 @@ mod tests {
         ];
         let mut rng = crate::rng::RunRng::new(5);
         for (walls, range, radius) in cases {
-            let grid = WallGrid::new(walls, range, 8.0);
+            let grid = WallGrid::new(walls, range, radius, 8.0);
             let (mut lo, mut hi) = ((f64::MAX, f64::MAX), (f64::MIN, f64::MIN));
             for w in walls {
                 lo = (lo.0.min(w.a.0.min(w.b.0)), lo.1.min(w.a.1.min(w.b.1)));
                 hi = (hi.0.max(w.a.0.max(w.b.0)), hi.1.max(w.a.1.max(w.b.1)));
             }
-            let mut culled = 0usize;
+            let (mut culled, mut culled_discs) = (0usize, 0usize);
             for k in 0..40_000 {
                 let p = if k % 2 == 0 {
                     (
@@ -477,6 +510,13 @@ mod tests {
                     "p={p:?} t={t}"
                 );
                 assert_eq!(collides(near, p, radius), collides(walls, p, radius));
+                let discs = grid.near_disc(p);
+                assert_eq!(
+                    collides(discs, p, radius),
+                    collides(walls, p, radius),
+                    "p={p:?}"
+                );
+                culled_discs += near.len() - discs.len();
                 // A fan of 1 to 8 rays in lanes, on every path, has each ray's bits.
                 let fan = 1 + k % SINCOS_BATCH;
                 let offsets: Vec<(f64, f64)> = (0..fan)
@@ -495,9 +535,10 @@ mod tests {
                 }
             }
             assert!(culled > 0, "the grid culls nothing");
+            assert!(culled_discs > 0, "the disc lists cull nothing more");
         }
-        assert_eq!(WallGrid::new(&[], 10.0, 8.0).near((1.0, 2.0)), &[]);
-        let grid = WallGrid::new(&patrol::PLUS_MAZE, patrol::RANGE, 8.0);
+        assert_eq!(WallGrid::new(&[], 10.0, 5.0, 8.0).near((1.0, 2.0)), &[]);
+        let grid = WallGrid::new(&patrol::PLUS_MAZE, patrol::RANGE, patrol::RADIUS, 8.0);
         assert_eq!(grid.near((f64::NAN, 3.0)), &patrol::PLUS_MAZE);
         assert_eq!(grid.near((1e9, 3.0)), &patrol::PLUS_MAZE);
     }

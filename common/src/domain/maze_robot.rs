@@ -34,7 +34,7 @@ pub const GRID_CELL: f64 = 16.0;
 
 /// The culling grid of a maze robot's walls.
 pub fn grid(walls: &[super::geometry::Wall]) -> WallGrid {
-    WallGrid::new(walls, RANGE, GRID_CELL)
+    WallGrid::new(walls, RANGE, RADIUS, GRID_CELL)
 }
 
 /// The maze robot's constants under a profile and time step.

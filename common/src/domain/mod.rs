@@ -220,7 +220,7 @@ impl Body {
         self.x += (c * self.v) * dt_move;
         self.y += (s * self.v) * dt_move;
         self.h = wrap(self.h);
-        if collides(walls.near(self.pos()), self.pos(), radius) {
+        if collides(walls.near_disc(self.pos()), self.pos(), radius) {
             self.x = ox;
             self.y = oy;
             self.collisions += 1;

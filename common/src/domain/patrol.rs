@@ -59,7 +59,7 @@ const GRID_CELL: f64 = 8.0;
 /// The plus maze's walls, culled per cell for the rangefinders and the body.
 pub fn plus_maze() -> &'static WallGrid {
     static GRID: std::sync::OnceLock<WallGrid> = std::sync::OnceLock::new();
-    GRID.get_or_init(|| WallGrid::new(&PLUS_MAZE, RANGE, GRID_CELL))
+    GRID.get_or_init(|| WallGrid::new(&PLUS_MAZE, RANGE, RADIUS, GRID_CELL))
 }
 
 /// Rangefinders of the patrol robot.

@@ -287,6 +287,12 @@ const SINCOS_KERNEL_MAX: f64 = 64.0;
 /// below 2^-68.7 (see the module's analysis), so 2^-66 holds with a margin
 /// of 6.5.
 const SINCOS_EPS: f64 = 1.0 / (1u128 << 66) as f64;
+/// For |x| <= pi/128 (k = 0) the sine is computed without reduction error
+/// (r = x, table entries 0 and 1), and its only error is the rounding of
+/// the cubic term, below 2^-63.5 *relative*; the test then uses this
+/// relative half-width (margin 5.6), so tiny angles (a heading near 0 and
+/// the middle ray) are decided instead of falling back.
+const SIN_SMALL_EPS: f64 = 1.0 / (1u128 << 61) as f64;
 
 /// 1/(2n+1)! with signs, n = 1..=4: sin r = r + r^3 (S1 + r^2 (S2 + ...)).
 const SIN_COEF: [f64; 4] = [-1.0 / 6.0, 1.0 / 120.0, -1.0 / 5040.0, 1.0 / 362880.0];
@@ -330,21 +336,25 @@ fn sin_cos_kernel<V: Simd>(x: V) -> (V, V, V::M) {
     //       = sh + ch rh - sh qh/2 + [sl cos r + cl rh + ch (rl + s3) + sh c4].
     let (p1h, p1l) = two_prod(ch, rh);
     let (p2h, p2l) = two_prod(sh, qh);
-    let (a, al) = two_sum(sh, p1h);
-    let (b, bl) = two_sum(a, zero.sub(half.mul(p2h)));
+    // |sh| >= sin(pi/64) > pi/128 >= |p1h| unless sh = 0, and |a| ~ |sh|
+    // is far above |p2h|/2: so the fast two-sum is exact here.
+    let (a, al) = fast_two_sum(sh, p1h);
+    let (b, bl) = fast_two_sum(a, zero.sub(half.mul(p2h)));
     let low = al
         .add(bl)
         .add(p1l.sub(half.mul(p2l)))
         .add(sl.mul(half_q).add(cl.mul(rh)))
         .add(ch.mul(rl_s).add(sh.mul(c4)))
         .add(ch.mul(s3));
-    let (su, sv) = (b.add(low.sub(eps)), b.add(low.add(eps)));
+    let seps = V::select(kd.eq(zero), b.abs().mul(V::splat(SIN_SMALL_EPS)), eps);
+    let (su, sv) = (b.add(low.sub(seps)), b.add(low.add(seps)));
     // cos x = C cos r - S sin r
     //       = ch - sh rh - ch qh/2 + [cl cos r - sl rh - sh (rl + s3) + ch c4].
     let (p3h, p3l) = two_prod(sh, rh);
     let (p4h, p4l) = two_prod(ch, qh);
-    let (a, al) = two_sum(ch, zero.sub(p3h));
-    let (b, bl) = two_sum(a, zero.sub(half.mul(p4h)));
+    // The same bounds with the roles of sh and ch swapped.
+    let (a, al) = fast_two_sum(ch, zero.sub(p3h));
+    let (b, bl) = fast_two_sum(a, zero.sub(half.mul(p4h)));
     let low = al
         .add(bl)
         .sub(p3l.add(half.mul(p4l)))
@@ -352,12 +362,12 @@ fn sin_cos_kernel<V: Simd>(x: V) -> (V, V, V::M) {
         .add(ch.mul(c4).sub(sh.mul(rl_s)))
         .sub(sh.mul(s3));
     let (cu, cv) = (b.add(low.sub(eps)), b.add(low.add(eps)));
-    // NaN fails `abs_le`; x = 0 fails the sine's test (the interval straddles 0).
-    let ok = V::and(
-        x.abs_le(V::splat(SINCOS_KERNEL_MAX)),
-        V::and(su.eq(sv), cu.eq(cv)),
-    );
-    (sv, cv, ok)
+    // x = +-0: sin x = x (its sign kept), cos x = 1. NaN fails `abs_le`
+    // and both comparisons with 0.
+    let is_zero = x.eq(zero);
+    let decided = V::and(V::or(x.gt(zero), x.lt(zero)), V::and(su.eq(sv), cu.eq(cv)));
+    let ok = V::or(is_zero, V::and(x.abs_le(V::splat(SINCOS_KERNEL_MAX)), decided));
+    (V::select(is_zero, x, sv), V::select(is_zero, V::splat(1.0), cv), ok)
 }
 
 /// `(sin x[i], cos x[i])` for the first `n` of `V::W` lanes at `x` into

@@ -40,6 +40,7 @@ pub(crate) trait Simd: Copy {
     fn mul(self, o: Self) -> Self;
     fn div(self, o: Self) -> Self;
     fn sqrt(self) -> Self;
+    fn abs(self) -> Self;
     /// `self * b + c` with one rounding.
     fn fma(self, b: Self, c: Self) -> Self;
     /// Lane-wise minimum; a NaN in `self` gives `o`.
@@ -134,6 +135,10 @@ impl Simd for Avx2 {
     #[inline(always)]
     fn sqrt(self) -> Self {
         unsafe { Avx2(_mm256_sqrt_pd(self.0)) }
+    }
+    #[inline(always)]
+    fn abs(self) -> Self {
+        unsafe { Avx2(_mm256_andnot_pd(_mm256_set1_pd(-0.0), self.0)) }
     }
     #[inline(always)]
     fn fma(self, b: Self, c: Self) -> Self {
@@ -278,6 +283,10 @@ impl Simd for Avx512 {
     #[inline(always)]
     fn sqrt(self) -> Self {
         unsafe { Avx512(_mm512_sqrt_pd(self.0)) }
+    }
+    #[inline(always)]
+    fn abs(self) -> Self {
+        unsafe { Avx512(_mm512_abs_pd(self.0)) }
     }
     #[inline(always)]
     fn fma(self, b: Self, c: Self) -> Self {

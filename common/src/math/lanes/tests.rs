@@ -332,6 +332,11 @@ fn sin_cos_has_the_scalar_bits_on_every_path() {
     // Headings plus ray angles, and the whole kernel range.
     xs.extend((0..200_000).map(|_| rng.in_range(-5.0, 5.0)));
     xs.extend((0..50_000).map(|_| rng.in_range(-66.0, 66.0)));
+    // Small angles at every scale down to subnormals (k = 0, the relative test).
+    xs.extend((0..50_000).map(|i| {
+        let m = 2f64.powf(-rng.in_range(5.0, 1074.0));
+        if i % 2 == 0 { m } else { -m }
+    }));
     for path in Path::available() {
         assert_sin_cos(path, &xs);
     }
