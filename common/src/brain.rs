@@ -188,7 +188,15 @@ impl<N: Scalar> Brain<N> {
     // Not inlined, so `scripts/callgrind.sh` can count it apart.
     #[inline(never)]
     pub fn activate(&mut self, inputs: &[N]) {
-        self.activate_on(Path::detect(), inputs);
+        match Path::detect() {
+            // SAFETY: the detected path's features are present.
+            #[cfg(target_arch = "x86_64")]
+            Path::Avx512 => unsafe { self.activate_avx512(inputs) },
+            // SAFETY: as above.
+            #[cfg(target_arch = "x86_64")]
+            Path::Avx2 => unsafe { self.activate_avx2_fma(inputs) },
+            _ => self.activate_on(Path::Portable, inputs),
+        }
     }
 
     /// [`Brain::activate`] on a given lane path (the tests run every path

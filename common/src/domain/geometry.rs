@@ -92,104 +92,108 @@ pub fn ray_reading(walls: &[Wall], p: Point, q: Point, range: f64) -> f64 {
     reading
 }
 
-/// [`ray_reading`] of up to [`SINCOS_BATCH`] rays from `p` at once, ray i
-/// ending at `p + offsets[i]`, into `out[i]`: the rays in SIMD lanes, each
-/// lane doing [`ray_reading`]'s operations in its order (no fused
+/// Up to [`SINCOS_BATCH`] rays as offsets from their origin to their far
+/// ends, in lanes: ray i ends at `p + (dx[i], dy[i])`; lanes past `n` are
+/// padding (any finite value).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RayFan {
+    /// x offsets of the far ends.
+    pub dx: [f64; SINCOS_BATCH],
+    /// y offsets of the far ends.
+    pub dy: [f64; SINCOS_BATCH],
+    /// Rays in use.
+    pub n: usize,
+}
+
+impl RayFan {
+    /// A fan of `offsets` (at most [`SINCOS_BATCH`]).
+    pub fn new(offsets: &[(f64, f64)]) -> RayFan {
+        let mut fan = RayFan {
+            dx: [0.0; SINCOS_BATCH],
+            dy: [0.0; SINCOS_BATCH],
+            n: offsets.len(),
+        };
+        for (i, &(dx, dy)) in offsets.iter().enumerate() {
+            fan.dx[i] = dx;
+            fan.dy[i] = dy;
+        }
+        fan
+    }
+}
+
+/// [`ray_reading`] of every ray of `fan` from `p` at once, ray i in lane i:
+/// each lane does [`ray_reading`]'s operations in its order (no fused
 /// multiply-add), so the bits are the same; the `r` early-out becomes a
-/// mask, which selects the same walls.
-///
-/// # Panics
-/// With more offsets than [`SINCOS_BATCH`] or a shorter `out`.
+/// mask, which selects the same walls. Lanes past `fan.n` are unspecified.
 #[inline]
-pub fn ray_readings(walls: &[Wall], p: Point, offsets: &[(f64, f64)], range: f64, out: &mut [f64]) {
-    ray_readings_on(Path::detect_arithmetic(), walls, p, offsets, range, out);
+pub fn ray_readings(walls: &[Wall], p: Point, fan: &RayFan, range: f64) -> [f64; SINCOS_BATCH] {
+    match Path::detect_arithmetic() {
+        // SAFETY: the detected path's features are present.
+        #[cfg(target_arch = "x86_64")]
+        Path::Avx512 => unsafe { ray_readings_avx512(walls, p, fan, range) },
+        // SAFETY: as above.
+        #[cfg(target_arch = "x86_64")]
+        Path::Avx2 => unsafe { ray_readings_avx2(walls, p, fan, range) },
+        _ => ray_readings_on(Path::Portable, walls, p, fan, range),
+    }
 }
 
 /// [`ray_readings`] on a given path (the tests run every path the CPU has).
 ///
 /// # Panics
-/// As [`ray_readings`], or if the CPU lacks the path.
+/// If the CPU lacks the path.
 pub fn ray_readings_on(
     path: Path,
     walls: &[Wall],
     p: Point,
-    offsets: &[(f64, f64)],
+    fan: &RayFan,
     range: f64,
-    out: &mut [f64],
-) {
-    let n = offsets.len();
-    assert!(n <= SINCOS_BATCH && out.len() >= n);
-    let mut ex = [p.0 + offsets[0].0; SINCOS_BATCH];
-    let mut ey = [p.1 + offsets[0].1; SINCOS_BATCH];
-    for (i, &(dx, dy)) in offsets.iter().enumerate() {
-        ex[i] = p.0 + dx;
-        ey[i] = p.1 + dy;
-    }
+) -> [f64; SINCOS_BATCH] {
     match path {
         #[cfg(target_arch = "x86_64")]
         Path::Avx512 => {
             assert!(std::arch::is_x86_feature_detected!("avx512f"));
             // SAFETY: AVX-512F checked (FMA is implied by the path).
-            unsafe { ray_readings_avx512(walls, p, &ex, &ey, range, &mut out[..n]) }
+            unsafe { ray_readings_avx512(walls, p, fan, range) }
         }
         #[cfg(target_arch = "x86_64")]
         Path::Avx2 => {
             assert!(std::arch::is_x86_feature_detected!("avx2"));
             // SAFETY: AVX2 checked (FMA is implied by the path).
-            unsafe { ray_readings_avx2(walls, p, &ex, &ey, range, &mut out[..n]) }
+            unsafe { ray_readings_avx2(walls, p, fan, range) }
         }
-        _ => {
-            for (o, (&x, &y)) in out[..n].iter_mut().zip(ex.iter().zip(&ey)) {
-                *o = ray_reading(walls, p, (x, y), range);
-            }
-        }
+        _ => std::array::from_fn(|i| {
+            ray_reading(walls, p, (p.0 + fan.dx[i], p.1 + fan.dy[i]), range)
+        }),
     }
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,fma")]
-unsafe fn ray_readings_avx512(
-    walls: &[Wall],
-    p: Point,
-    ex: &[f64; 8],
-    ey: &[f64; 8],
-    range: f64,
-    out: &mut [f64],
-) {
+unsafe fn ray_readings_avx512(walls: &[Wall], p: Point, fan: &RayFan, range: f64) -> [f64; 8] {
     let mut r = [0.0; 8];
-    ray_readings_v::<Avx512>(walls, p, ex, ey, range).store(&mut r);
-    for (o, &v) in out.iter_mut().zip(&r) {
-        *o = v;
-    }
+    ray_readings_v::<Avx512>(walls, p, &fan.dx, &fan.dy, range).store(&mut r);
+    r
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn ray_readings_avx2(
-    walls: &[Wall],
-    p: Point,
-    ex: &[f64; 8],
-    ey: &[f64; 8],
-    range: f64,
-    out: &mut [f64],
-) {
+unsafe fn ray_readings_avx2(walls: &[Wall], p: Point, fan: &RayFan, range: f64) -> [f64; 8] {
     let mut r = [0.0; 8];
-    ray_readings_v::<Avx2>(walls, p, &ex[..4], &ey[..4], range).store(&mut r);
-    if out.len() > 4 {
-        ray_readings_v::<Avx2>(walls, p, &ex[4..], &ey[4..], range).store(&mut r[4..]);
+    ray_readings_v::<Avx2>(walls, p, &fan.dx, &fan.dy, range).store(&mut r);
+    if fan.n > 4 {
+        ray_readings_v::<Avx2>(walls, p, &fan.dx[4..], &fan.dy[4..], range).store(&mut r[4..]);
     }
-    for (o, &v) in out.iter_mut().zip(&r) {
-        *o = v;
-    }
+    r
 }
 
-/// [`ray_reading`] in `V::W` lanes: lane i is the ray from `p` to `(ex[i], ey[i])`.
+/// [`ray_reading`] in `V::W` lanes: lane i is the ray from `p` to `p + (dx[i], dy[i])`.
 #[inline(always)]
-fn ray_readings_v<V: Simd>(walls: &[Wall], p: Point, ex: &[f64], ey: &[f64], range: f64) -> V {
-    let (c, d) = (p, (V::load(ex), V::load(ey)));
+fn ray_readings_v<V: Simd>(walls: &[Wall], p: Point, dx: &[f64], dy: &[f64], range: f64) -> V {
+    let (px, py) = (V::splat(p.0), V::splat(p.1));
+    let (c, d) = (p, (px.add(V::load(dx)), py.add(V::load(dy))));
     let (dcx, dcy) = (d.0.sub(V::splat(c.0)), d.1.sub(V::splat(c.1)));
     let (zero, one) = (V::splat(0.0), V::splat(1.0));
-    let (px, py) = (V::splat(p.0), V::splat(p.1));
     let mut reading = V::splat(range);
     for w in walls {
         let (a, b) = (w.a, w.b);
@@ -526,8 +530,7 @@ mod tests {
                     })
                     .collect();
                 for path in Path::available_arithmetic() {
-                    let mut got = [0.0; SINCOS_BATCH];
-                    ray_readings_on(path, near, p, &offsets, range, &mut got[..fan]);
+                    let got = ray_readings_on(path, near, p, &RayFan::new(&offsets), range);
                     for (i, &(dx, dy)) in offsets.iter().enumerate() {
                         let want = ray_reading(near, p, (p.0 + dx, p.1 + dy), range);
                         assert_eq!(got[i].to_bits(), want.to_bits(), "{path:?} p={p:?} ray {i}");

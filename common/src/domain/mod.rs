@@ -17,7 +17,7 @@ use crate::brain::Brain;
 use crate::math::lanes;
 use crate::names::Arbitration;
 use crate::profile::Scalar;
-use geometry::{Point, WallGrid, collides, wrap};
+use geometry::{Point, RayFan, WallGrid, collides, wrap};
 
 /// Rangefinder readings at or below this (after scaling) read 0, and the
 /// reflex treats them as close (`docs/spec/domains.md` section 2).
@@ -56,8 +56,8 @@ struct TrigMemo {
     move_cs: (f64, f64),
     /// Heading bits of `rays`, when valid.
     ray_key: Option<u64>,
-    /// Per rangefinder (cos(h + a) * range, sin(h + a) * range).
-    rays: [(f64, f64); MAX_RANGEFINDERS],
+    /// Per rangefinder (cos(h + a) * range, sin(h + a) * range), in lanes.
+    rays: RayFan,
     /// The robot's ray angles and range, once sensing has given them (so a
     /// move can compute the next step's rays in the same lanes as its own).
     fan: Option<([f64; MAX_RANGEFINDERS], usize, f64)>,
@@ -82,15 +82,8 @@ pub fn rangefinders<N: Scalar>(
         inputs[..angles.len()].fill(range_input(range, radius, scale));
         return;
     }
-    let mut d = [0.0; MAX_RANGEFINDERS];
     let n = angles.len();
-    geometry::ray_readings(
-        walls,
-        p,
-        body.ray_offsets(angles, range),
-        range,
-        &mut d[..n],
-    );
+    let d = geometry::ray_readings(walls, p, body.ray_offsets(angles, range), range);
     for (i, &d) in d[..n].iter().enumerate() {
         inputs[i] = range_input(d, radius, scale);
     }
@@ -132,7 +125,7 @@ impl Body {
                 move_key: None,
                 move_cs: (0.0, 0.0),
                 ray_key: None,
-                rays: [(0.0, 0.0); MAX_RANGEFINDERS],
+                rays: RayFan::new(&[]),
                 fan: None,
             },
         }
@@ -149,7 +142,7 @@ impl Body {
     /// [`MAX_RANGEFINDERS`]); `angles` and `range` must be the same on every
     /// call for one body (they are the robot's constants).
     #[inline]
-    pub fn ray_offsets(&mut self, angles: &[f64], range: f64) -> &[(f64, f64)] {
+    pub fn ray_offsets(&mut self, angles: &[f64], range: f64) -> &RayFan {
         let key = self.h.to_bits();
         if self.memo.ray_key != Some(key) {
             if self.memo.fan.is_none() {
@@ -165,13 +158,14 @@ impl Body {
                 *x = self.h + a;
             }
             let mut sc = [(0.0, 0.0); lanes::SINCOS_BATCH];
-            lanes::sin_cos_batch(lanes::Path::detect(), &x, n, &mut sc);
-            for (o, &(sin, cos)) in self.memo.rays.iter_mut().zip(&sc[..n]) {
-                *o = (cos * range, sin * range);
+            lanes::sin_cos_detected(&x, n, &mut sc);
+            self.memo.rays.n = n;
+            for (i, &(sin, cos)) in sc[..n].iter().enumerate() {
+                (self.memo.rays.dx[i], self.memo.rays.dy[i]) = (cos * range, sin * range);
             }
             self.memo.ray_key = Some(key);
         }
-        &self.memo.rays[..angles.len()]
+        &self.memo.rays
     }
 
     /// The move's (cos h, sin h) for the current heading; when the robot's
@@ -195,13 +189,14 @@ impl Body {
                 n += k;
             }
             let mut sc = [(0.0, 0.0); lanes::SINCOS_BATCH];
-            lanes::sin_cos_batch(lanes::Path::detect(), &x, n, &mut sc);
+            lanes::sin_cos_detected(&x, n, &mut sc);
             let (sin, cos) = sc[0];
             self.memo.move_cs = (cos, sin);
             self.memo.move_key = Some(key);
             if let Some((_, k, range)) = fan {
-                for (o, &(sin, cos)) in self.memo.rays.iter_mut().zip(&sc[1..=k]) {
-                    *o = (cos * range, sin * range);
+                self.memo.rays.n = k;
+                for (i, &(sin, cos)) in sc[1..=k].iter().enumerate() {
+                    (self.memo.rays.dx[i], self.memo.rays.dy[i]) = (cos * range, sin * range);
                 }
                 self.memo.ray_key = Some(next.to_bits());
             }

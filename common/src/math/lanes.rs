@@ -19,20 +19,22 @@
 //! Written by hand because no crate offers correctly rounded lane functions
 //! (SLEEF and its ports are 1-ulp, not correctly rounded).
 //!
-//! - [`exp_f32_lanes`]: `f32(exp(x))` for the `original` profile, whose
-//!   sigmoid rounds the f64 `exp` of an f32 argument to f32. Only that
-//!   rounding matters, so the kernel is a plain f64 polynomial (relative
-//!   error below 2^-46) and the test asks whether both ends of the interval
-//!   round to the same f32. Proved on all 2^32 f32 arguments
+//! - `exp_f32_v`: `f32(exp(x))` for the `original` profile, whose sigmoid
+//!   rounds the f64 `exp` of an f32 argument to f32. Only that rounding
+//!   matters, so the kernel is plain f64 (the table's high parts and a
+//!   degree-4 polynomial, relative error below 2^-44.4) and the test asks
+//!   whether both ends of the interval round to the same f32. Proved on all 2^32 f32 arguments
 //!   (`every_f32_sigmoid_argument`, ignored; CI runs a sample).
-//! - [`exp_lanes`]: the correctly rounded f64 `exp` (the `corrected`
+//! - `exp_v`: the correctly rounded f64 `exp` (the `corrected`
 //!   sigmoid): a double-double result with relative error below 2^-72, from
 //!   a 64-entry table of 2^(i/64) and a degree-7 polynomial; the test is
 //!   CORE-MATH's own (`fh + (fl - eps) == fh + (fl + eps)`).
-//! - [`sin_cos_lanes`]: correctly rounded sin and cos for |x| <= 64 (the
+//! - `sin_cos_v`: correctly rounded sin and cos for |x| <= 64 (the
 //!   domains' headings plus ray angles stay within about 4.5): reduction by
 //!   multiples of pi/64 (exact in three parts), a 128-entry double-double
 //!   table of sin(j*pi/64) and short polynomials; absolute error below 2^-68.
+
+use std::sync::atomic::{AtomicU8, Ordering};
 
 use super::simd::Simd;
 #[cfg(target_arch = "x86_64")]
@@ -127,30 +129,18 @@ const EXP_F32_INF_ABOVE: f64 = 100.0;
 /// smallest f32 subnormal, 7.0e-46).
 const EXP_F32_ZERO_BELOW: f64 = -110.0;
 /// Relative half-width of the interval the f32 test checks: the kernel's
-/// error is below 2^-46 (degree-11 Taylor remainder 2^-46.2 relative on
-/// |r| <= ln2/2, plus at most 2^-51 from the reduction and Horner's
-/// roundings), so 2^-44 holds with a margin of 4.
-const EXP_F32_EPS: f64 = 1.0 / (1u64 << 44) as f64;
-/// 1/n!, n = 0..=11, the Taylor coefficients of the f32 kernel.
-const INV_FACTORIAL: [f64; 12] = [
-    1.0,
-    1.0,
-    1.0 / 2.0,
-    1.0 / 6.0,
-    1.0 / 24.0,
-    1.0 / 120.0,
-    1.0 / 720.0,
-    1.0 / 5040.0,
-    1.0 / 40320.0,
-    1.0 / 362880.0,
-    1.0 / 3628800.0,
-    1.0 / 39916800.0,
-];
+/// error is below 2^-44.4 (degree-4 Taylor remainder 2^-44.5 on
+/// |r| <= ln2/128, plus at most 2^-51 from the table's rounding, the
+/// reduction and Horner's roundings), so 2^-42 holds with a margin of 5;
+/// a lane fails the test with probability about 2^-17.
+const EXP_F32_EPS: f64 = 1.0 / (1u64 << 42) as f64;
+/// 1/n!, n = 0..=4, the Taylor coefficients of the f32 kernel.
+const INV_FACTORIAL: [f64; 5] = [1.0, 1.0, 1.0 / 2.0, 1.0 / 6.0, 1.0 / 24.0];
 
-/// ln 2 in two parts for the f32 kernel's reduction: the nearest double and the rest.
-const LN2_HI: f64 = std::f64::consts::LN_2;
-/// The rest of ln 2 after [`LN2_HI`] (ln 2 - LN2_HI rounded).
-const LN2_LO: f64 = f64::from_bits(tables::LN2_LO);
+/// ln(2)/64 in two parts for the f32 kernel's reduction: the nearest double and the rest.
+const LN2_64_HI: f64 = f64::from_bits(tables::LN2_64_HI);
+/// The rest of ln(2)/64 after [`LN2_64_HI`], rounded.
+const LN2_64_LO: f64 = f64::from_bits(tables::LN2_64_LO);
 
 /// `f32(exp(x))` per lane (as f64 lanes holding f32 values) and where it is decided.
 #[inline(always)]
@@ -158,15 +148,16 @@ fn exp_f32_kernel<V: Simd>(x: V) -> (V, V::M) {
     let xc = x
         .min(V::splat(EXP_F32_INF_ABOVE))
         .max(V::splat(EXP_F32_ZERO_BELOW));
-    let (kd, zbits) = nearest_integer(xc, std::f64::consts::LOG2_E);
+    // x = k ln2/64 + r, |r| <= ln2/128 (slightly more: 64/ln2 is rounded).
+    let (kd, zbits) = nearest_integer(xc, INV_LN2_64);
     let nk = V::splat(0.0).sub(kd);
-    let r = nk.fma(V::splat(LN2_LO), nk.fma(V::splat(LN2_HI), xc));
-    let mut p = V::splat(INV_FACTORIAL[11]);
-    for &c in INV_FACTORIAL[..11].iter().rev() {
+    let r = nk.fma(V::splat(LN2_64_LO), nk.fma(V::splat(LN2_64_HI), xc));
+    let mut p = V::splat(INV_FACTORIAL[4]);
+    for &c in INV_FACTORIAL[..4].iter().rev() {
         p = p.fma(r, V::splat(c));
     }
-    let (_, scale) = split_k::<V>(zbits, 0);
-    let y = p.mul(scale);
+    let (j, scale) = split_k::<V>(zbits, 6);
+    let y = V::gather(&EXP2_HI, j).mul(p).mul(scale);
     let lo = y.mul(V::splat(1.0 - EXP_F32_EPS)).round_f32();
     let hi = y.mul(V::splat(1.0 + EXP_F32_EPS)).round_f32();
     let inf = x.gt(V::splat(EXP_F32_INF_ABOVE));
@@ -366,8 +357,15 @@ fn sin_cos_kernel<V: Simd>(x: V) -> (V, V, V::M) {
     // and both comparisons with 0.
     let is_zero = x.eq(zero);
     let decided = V::and(V::or(x.gt(zero), x.lt(zero)), V::and(su.eq(sv), cu.eq(cv)));
-    let ok = V::or(is_zero, V::and(x.abs_le(V::splat(SINCOS_KERNEL_MAX)), decided));
-    (V::select(is_zero, x, sv), V::select(is_zero, V::splat(1.0), cv), ok)
+    let ok = V::or(
+        is_zero,
+        V::and(x.abs_le(V::splat(SINCOS_KERNEL_MAX)), decided),
+    );
+    (
+        V::select(is_zero, x, sv),
+        V::select(is_zero, V::splat(1.0), cv),
+        ok,
+    )
 }
 
 /// `(sin x[i], cos x[i])` for the first `n` of `V::W` lanes at `x` into
@@ -404,45 +402,69 @@ pub enum Path {
     Portable,
 }
 
+/// The detected arithmetic path, 0 until the first [`Path::detect_arithmetic`].
+static DETECTED: AtomicU8 = AtomicU8::new(0);
+
+/// Environment variable that caps the lane path (`avx512`, `avx2` or
+/// `portable`), to compare paths side by side; results are the same bits
+/// on every path, so only speed changes. Read once per process.
+pub const PATH_ENV: &str = "MBH_LANES";
+
 impl Path {
-    /// The widest path this CPU has (checked at run time, cached by std).
+    /// The widest path for the lane *transcendentals* (CORE-MATH's bits):
+    /// [`Path::detect_arithmetic`] when CORE-MATH is the libm in use,
+    /// otherwise portable (only a correctly rounded scalar function has
+    /// unique bits for lanes to match).
     #[inline(always)]
     pub fn detect() -> Path {
-        #[cfg(all(target_arch = "x86_64", feature = "core-math"))]
-        {
-            if std::arch::is_x86_feature_detected!("avx512f")
-                && std::arch::is_x86_feature_detected!("fma")
-            {
-                return Path::Avx512;
-            }
-            if std::arch::is_x86_feature_detected!("avx2")
-                && std::arch::is_x86_feature_detected!("fma")
-            {
-                return Path::Avx2;
-            }
+        if cfg!(feature = "core-math") {
+            Path::detect_arithmetic()
+        } else {
+            Path::Portable
         }
-        Path::Portable
     }
 
-    /// The widest path for lane *arithmetic* (no transcendental: add,
-    /// multiply, divide, square root are correctly rounded everywhere, so
-    /// this does not depend on the libm in use).
+    /// The widest path for lane *arithmetic* (add, multiply, divide and
+    /// square root are correctly rounded everywhere): AVX-512F with FMA,
+    /// else AVX2 with FMA, else portable, capped by [`PATH_ENV`]. Detected
+    /// once and cached.
     #[inline(always)]
     pub fn detect_arithmetic() -> Path {
+        match DETECTED.load(Ordering::Relaxed) {
+            1 => Path::Avx512,
+            2 => Path::Avx2,
+            3 => Path::Portable,
+            _ => Path::detect_slow(),
+        }
+    }
+
+    #[cold]
+    fn detect_slow() -> Path {
+        let mut path = Path::Portable;
         #[cfg(target_arch = "x86_64")]
         {
-            if std::arch::is_x86_feature_detected!("avx512f")
-                && std::arch::is_x86_feature_detected!("fma")
-            {
-                return Path::Avx512;
-            }
-            if std::arch::is_x86_feature_detected!("avx2")
-                && std::arch::is_x86_feature_detected!("fma")
-            {
-                return Path::Avx2;
+            let fma = std::arch::is_x86_feature_detected!("fma");
+            if fma && std::arch::is_x86_feature_detected!("avx512f") {
+                path = Path::Avx512;
+            } else if fma && std::arch::is_x86_feature_detected!("avx2") {
+                path = Path::Avx2;
             }
         }
-        Path::Portable
+        let cap = match std::env::var(PATH_ENV).as_deref() {
+            Ok("avx2") => Path::Avx2,
+            Ok("portable") => Path::Portable,
+            _ => Path::Avx512,
+        };
+        let rank = |p: Path| match p {
+            Path::Avx512 => 1,
+            Path::Avx2 => 2,
+            Path::Portable => 3,
+        };
+        if rank(cap) > rank(path) {
+            path = cap;
+        }
+        DETECTED.store(rank(path), Ordering::Relaxed);
+        path
     }
 
     /// Every arithmetic path this CPU can run, widest first (for tests).
@@ -496,6 +518,25 @@ pub fn sin_cos_batch(path: Path, x: &[f64; SINCOS_BATCH], n: usize, out: &mut [(
             // SAFETY: AVX2 (and FMA, which Path::Avx2 implies) checked.
             unsafe { sin_cos_avx2(x, n, out) }
         }
+        _ => {
+            for (o, &xi) in out[..n].iter_mut().zip(x) {
+                *o = super::sin_cos(xi);
+            }
+        }
+    }
+}
+
+/// [`sin_cos_batch`] on [`Path::detect`]'s path (the hot path: no checks
+/// beyond the cached detection).
+#[inline]
+pub fn sin_cos_detected(x: &[f64; SINCOS_BATCH], n: usize, out: &mut [(f64, f64)]) {
+    match Path::detect() {
+        // SAFETY: the detected path's features are present.
+        #[cfg(target_arch = "x86_64")]
+        Path::Avx512 => unsafe { sin_cos_avx512(x, n, out) },
+        // SAFETY: as above.
+        #[cfg(target_arch = "x86_64")]
+        Path::Avx2 => unsafe { sin_cos_avx2(x, n, out) },
         _ => {
             for (o, &xi) in out[..n].iter_mut().zip(x) {
                 *o = super::sin_cos(xi);

@@ -73,8 +73,10 @@ pub const EXP2_64THS: [(u64, u64); 64] = [
 /// ln(2)/64 = LN2_64[0] + LN2_64[1] + LN2_64[2]; the first has 36 significant
 /// bits, so `k * LN2_64[0]` is exact for |k| < 2^17.
 pub const LN2_64: [u64; 3] = [0x3f862e42fefa0000, 0x3d1cf79abc9e3b3a, 0xb9bff0342542fc33];
-/// ln(2) - f64 ln(2) (the nearest double to ln 2 is `std::f64::consts::LN_2`), rounded.
-pub const LN2_LO: u64 = 0x3c7abc9e3b39803f;
+/// ln(2)/64 rounded, and the rest rounded (the f32 kernel's reduction).
+pub const LN2_64_HI: u64 = 0x3f862e42fefa39ef;
+/// See [`LN2_64_HI`].
+pub const LN2_64_LO: u64 = 0x3c1abc9e3b39803f;
 /// 64/ln(2), rounded.
 pub const INV_LN2_64: u64 = 0x40571547652b82fe;
 

@@ -286,7 +286,8 @@ fn the_tables_hold_what_they_claim() {
     assert_eq!(PI_64[0].to_bits() & ((1 << 11) - 1), 0);
     assert!((LN2_64[0] + LN2_64[1] - std::f64::consts::LN_2 / 64.0).abs() < 1e-19);
     assert!((PI_64[0] + PI_64[1] - std::f64::consts::PI / 64.0).abs() < 1e-17);
-    assert!(LN2_LO.abs() < LN2_HI * f64::EPSILON);
+    assert_eq!(LN2_64_HI, std::f64::consts::LN_2 / 64.0);
+    assert!(LN2_64_LO.abs() < LN2_64_HI * f64::EPSILON);
 }
 
 #[test]
