@@ -278,6 +278,110 @@ pub fn spread_accumulated(n: usize, a: f64, b: f64) -> Vec<f64> {
 /// back [135, 225), left [225, 315) (`docs/spec/domains.md` section 3).
 pub const PIE_BOUNDS: [f64; 4] = [315.0, 45.0, 135.0, 225.0];
 
+/// `corrected`'s pie slice by its formula (`docs/spec/domains.md` section 3):
+/// the bearing `(atan2(dy, dx) - h) / pi * 180` modulo 360 against [`PIE_BOUNDS`].
+#[inline]
+pub fn pie_slice_exact(dy: f64, dx: f64, h: f64) -> usize {
+    let pi = std::f64::consts::PI;
+    let mut b = (math::atan2(dy, dx) - h) / pi * 180.0;
+    b = b.rem_euclid(360.0);
+    if b >= 360.0 {
+        b -= 360.0;
+    }
+    // The spec's comparisons, kept literally: a NaN bearing falls through to "left".
+    #[allow(clippy::manual_range_contains)]
+    if b >= PIE_BOUNDS[0] || b < PIE_BOUNDS[1] {
+        0
+    } else if b < PIE_BOUNDS[2] {
+        1
+    } else if b < PIE_BOUNDS[3] {
+        2
+    } else {
+        3
+    }
+}
+
+/// Coefficients of the Abramowitz and Stegun 4.4.49 approximation
+/// `atan x = x (1 + a2 x^2 + ... + a16 x^16)` on [0, 1], error at most 2e-8.
+const ATAN_AS: [f64; 8] = [
+    -0.333_331_452_8,
+    0.199_935_508_5,
+    -0.142_088_994_4,
+    0.106_562_639_3,
+    -0.075_289_640_0,
+    0.042_909_613_8,
+    -0.016_165_736_7,
+    0.002_866_225_7,
+];
+
+/// atan t for t in [0, 1] by [`ATAN_AS`] (plain multiply and add: `mul_add`
+/// would call libm's software fma on a CPU target without FMA).
+#[inline(always)]
+fn atan_estimate(t: f64) -> f64 {
+    let t2 = t * t;
+    let mut q = ATAN_AS[7];
+    for &c in ATAN_AS[..7].iter().rev() {
+        q = q * t2 + c;
+    }
+    t * (q * t2 + 1.0)
+}
+
+/// How close (degrees) the estimated bearing may come to a slice boundary
+/// before [`pie_slice_estimate`] declines: the estimate is within 1.3e-6
+/// degrees of the true bearing (2e-8 rad from the approximation plus
+/// roundings) and the exact formula within 1e-12, so 1e-4 is 80 times the
+/// sum.
+const PIE_MARGIN_DEGREES: f64 = 1e-4;
+
+/// The `corrected` pie slice without CORE-MATH's `atan2`, when it is sure:
+/// the bearing from a cheap `atan2` (error below 2e-8 rad), and `None`
+/// (use [`pie_slice_exact`]) when it falls within [`PIE_MARGIN_DEGREES`] of
+/// a boundary, or for zero or non-finite offsets. Far from every boundary
+/// the exact formula's bearing is on the same side of each, so the slice is
+/// the same; written by hand because the slice needs only the side of four
+/// boundaries, which no crate's `atan2` offers cheaper than CORE-MATH's.
+#[inline]
+pub fn pie_slice_estimate(dy: f64, dx: f64, h: f64) -> Option<usize> {
+    use std::f64::consts::{FRAC_PI_2, PI};
+    let (ax, ay) = (dx.abs(), dy.abs());
+    let (lo, hi) = if ax < ay { (ax, ay) } else { (ay, ax) };
+    if !(hi > 0.0 && dx.is_finite() && dy.is_finite() && h.is_finite()) {
+        return None;
+    }
+    let mut a = atan_estimate(lo / hi);
+    if ay > ax {
+        a = FRAC_PI_2 - a;
+    }
+    if dx < 0.0 {
+        a = PI - a;
+    }
+    if dy < 0.0 {
+        a = -a;
+    }
+    let mut b = (a - h) / PI * 180.0;
+    while b < 0.0 {
+        b += 360.0;
+    }
+    while b >= 360.0 {
+        b -= 360.0;
+    }
+    if PIE_BOUNDS
+        .iter()
+        .any(|&bound| (b - bound).abs() < PIE_MARGIN_DEGREES)
+    {
+        return None;
+    }
+    Some(if b >= PIE_BOUNDS[0] || b < PIE_BOUNDS[1] {
+        0
+    } else if b < PIE_BOUNDS[2] {
+        1
+    } else if b < PIE_BOUNDS[3] {
+        2
+    } else {
+        3
+    })
+}
+
 impl Profile for Corrected {
     type Net = f64;
     const KIND: ProfileKind = ProfileKind::Corrected;
@@ -315,27 +419,16 @@ impl Profile for Corrected {
     }
     #[inline]
     fn pie_slice(g: Point, p: Point, h: f64) -> usize {
-        let pi = std::f64::consts::PI;
-        let mut b = (math::atan2(g.1 - p.1, g.0 - p.0) - h) / pi * 180.0;
-        b = b.rem_euclid(360.0);
-        if b >= 360.0 {
-            b -= 360.0;
+        let (dy, dx) = (g.1 - p.1, g.0 - p.0);
+        if let Some(slice) = pie_slice_estimate(dy, dx, h) {
+            return slice;
         }
-        // The spec's comparisons, kept literally: a NaN bearing falls through to "left".
-        #[allow(clippy::manual_range_contains)]
-        if b >= PIE_BOUNDS[0] || b < PIE_BOUNDS[1] {
-            0
-        } else if b < PIE_BOUNDS[2] {
-            1
-        } else if b < PIE_BOUNDS[3] {
-            2
-        } else {
-            3
-        }
+        pie_slice_exact(dy, dx, h)
     }
     fn first_step_pie_target(_two_rooms: bool) -> Option<Point> {
         None
     }
+
     const HALLWAY_PIE_AT_FOOD: bool = false;
     const FORAGING_BRAIN_FROM_FIRST_STEP: bool = true;
     const DISTANCE_FROM_TEMPLATE: bool = false;
@@ -622,6 +715,74 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// The Abramowitz and Stegun approximation stays within its stated
+    /// 2e-8 (the margin of `pie_slice_estimate` assumes 1.3e-6 degrees):
+    /// sampled every 1e-7 on [0, 1], where the error's slope is below 1e-5,
+    /// so between samples it moves by less than 1e-12.
+    #[test]
+    fn the_atan_approximation_is_within_its_bound() {
+        let mut worst: f64 = 0.0;
+        for i in 0..=10_000_000u32 {
+            let t = f64::from(i) / 1e7;
+            worst = worst.max((atan_estimate(t) - t.atan()).abs());
+        }
+        assert!(worst < 2.2e-8, "worst error {worst:e}");
+    }
+
+    /// The estimate gives the exact formula's slice wherever it answers:
+    /// random goals and headings, goals placed within a hair of each slice
+    /// boundary, axis-aligned and zero offsets, non-finite values.
+    #[test]
+    fn the_pie_slice_estimate_agrees_with_the_formula() {
+        let mut rng = crate::rng::RunRng::new(17);
+        let mut declined = 0;
+        let n = 400_000;
+        for i in 0..n {
+            let h = (rng.uniform() * 2.0 - 1.0)
+                * std::f64::consts::PI
+                * if i % 7 == 0 { 1.2 } else { 1.0 };
+            let (dy, dx) = if i % 4 == 0 {
+                // Near a boundary: bearing = h + 45 + 90k degrees + a hair.
+                let k = rng.below(4) as f64;
+                let hair = (rng.uniform() * 2.0 - 1.0) * [1e-3, 1e-6, 1e-9, 1e-13][rng.below(4)];
+                let t = h + (45.0 + 90.0 * k) / 180.0 * std::f64::consts::PI + hair;
+                let r = 1.0 + rng.uniform() * 500.0;
+                (r * t.sin(), r * t.cos())
+            } else if i % 4 == 1 {
+                let axis = [
+                    (0.0, 1.0),
+                    (1.0, 0.0),
+                    (0.0, -1.0),
+                    (-1.0, 0.0),
+                    (0.0, 0.0),
+                    (-0.0, -0.0),
+                ];
+                let (y, x) = axis[rng.below(axis.len())];
+                (y * rng.uniform() * 100.0, x * rng.uniform() * 100.0)
+            } else {
+                (
+                    (rng.uniform() * 2.0 - 1.0) * 600.0,
+                    (rng.uniform() * 2.0 - 1.0) * 600.0,
+                )
+            };
+            match pie_slice_estimate(dy, dx, h) {
+                Some(s) => assert_eq!(s, pie_slice_exact(dy, dx, h), "dy={dy:e} dx={dx:e} h={h:e}"),
+                None => declined += 1,
+            }
+        }
+        for (dy, dx, h) in [
+            (f64::NAN, 1.0, 0.0),
+            (1.0, f64::INFINITY, 0.0),
+            (1.0, 1.0, f64::NAN),
+            (0.0, 0.0, 1.0),
+        ] {
+            assert_eq!(pie_slice_estimate(dy, dx, h), None);
+        }
+        // Declines only within the margin of a boundary (3/16 of the cases:
+        // the hairs below 1e-3 rad) and at zero offsets (1/12): 0.27 n.
+        assert!(declined * 10 < n * 3, "declined {declined} of {n}");
     }
 
     #[test]

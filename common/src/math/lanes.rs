@@ -72,14 +72,6 @@ const PI_64: [f64; 3] = [
 ];
 const INV_PI_64: f64 = f64::from_bits(tables::INV_PI_64);
 
-/// `a + b` exactly as `(sum, error)` (Knuth's two-sum).
-#[inline(always)]
-fn two_sum<V: Simd>(a: V, b: V) -> (V, V) {
-    let s = a.add(b);
-    let bb = s.sub(a);
-    (s, a.sub(s.sub(bb)).add(b.sub(bb)))
-}
-
 /// `a + b` exactly as `(sum, error)` when |a| >= |b| (or a = 0).
 #[inline(always)]
 fn fast_two_sum<V: Simd>(a: V, b: V) -> (V, V) {
@@ -203,9 +195,10 @@ const EXP_INF_ABOVE: f64 = 710.0;
 /// e^-745.13); -746 is past it.
 const EXP_ZERO_BELOW: f64 = -746.0;
 /// The rounding test's relative half-width: the double-double result's
-/// error is below 2^-72 (see the module's analysis), so 2^-69 holds with a
-/// margin of 8; a lane fails the test with probability about 2^-15.
-const EXP_EPS: f64 = 1.0 / (1u128 << 69) as f64;
+/// error is below 2^-65.2 (see `docs/performance.md` section 6), so 2^-63
+/// holds with a margin of 4.6; a lane fails the test with probability
+/// about 2^-9.5, and the scalar call it then makes is cheap.
+const EXP_EPS: f64 = 1.0 / (1u128 << 63) as f64;
 
 /// Correctly rounded `exp(x)` per lane, and where it is decided.
 #[inline(always)]
@@ -216,20 +209,20 @@ fn exp_kernel<V: Simd>(x: V) -> (V, V::M) {
     // x = k ln2/64 + r, |r| <= ln2/128 (slightly more: 64/ln2 is rounded).
     let (kd, zbits) = nearest_integer(xc, INV_LN2_64);
     let t1 = xc.sub(kd.mul(V::splat(LN2_64[0]))); // exact: |k| < 2^17, Sterbenz
-    let (vh, vl) = two_prod(kd, V::splat(LN2_64[1]));
-    let (s, se) = two_sum(t1, V::splat(0.0).sub(vh));
-    let (rh, rl) = fast_two_sum(s, se.sub(vl).sub(kd.mul(V::splat(LN2_64[2]))));
-    // exp(r) = 1 + r + r^2/2 + c3, c3 = r^3/6 + ... + r^7/5040.
-    let (qh, ql) = two_prod(rh, rh);
+    // k LN2_64[1] is below 2^-26, so its rounding (2^-79) does not matter;
+    // the fast two-sum is exact when |t1| >= |vh|, and otherwise r is below
+    // 2^-25 and the error of its low part below 2^-78.
+    let vh = kd.mul(V::splat(LN2_64[1]));
+    let (s, se) = fast_two_sum(t1, V::splat(0.0).sub(vh));
+    let (rh, rl) = (s, se.sub(kd.mul(V::splat(LN2_64[2]))));
+    // exp(r) = 1 + rh + B, B = rh^2 (1/2 + rh/6 + ... + rh^5/5040) + rl (1 + rh).
     let mut c = V::splat(1.0 / 5040.0);
-    for coef in [1.0 / 720.0, 1.0 / 120.0, 1.0 / 24.0, 1.0 / 6.0] {
+    for coef in [1.0 / 720.0, 1.0 / 120.0, 1.0 / 24.0, 1.0 / 6.0, 0.5] {
         c = c.fma(rh, V::splat(coef));
     }
-    let c3 = rh.mul(qh).mul(c);
-    let half = V::splat(0.5);
-    let (ah, al) = fast_two_sum(V::splat(1.0), rh);
-    let (bh, bl) = fast_two_sum(ah, qh.mul(half));
-    let low = al.add(bl).add(rl.add(ql.mul(half).add(rh.mul(rl)))).add(c3);
+    let bsum = rh.mul(rh).fma(c, rl.fma(rh, rl));
+    let (bh, al) = fast_two_sum(V::splat(1.0), rh);
+    let low = al.add(bsum);
     // times 2^(j/64), j = k mod 64, from the table, and 2^e.
     let (j, scale) = split_k::<V>(zbits, 6);
     let th = V::gather(&EXP2_HI, j);
@@ -301,9 +294,12 @@ fn sin_cos_kernel<V: Simd>(x: V) -> (V, V, V::M) {
     // x = k pi/64 + r, |r| <= pi/128 (slightly more: 64/pi is rounded).
     let (kd, zbits) = nearest_integer(xc, INV_PI_64);
     let t1 = xc.sub(kd.mul(V::splat(PI_64[0]))); // exact: |k| < 2^11, Sterbenz
-    let (vh, vl) = two_prod(kd, V::splat(PI_64[1]));
-    let (s, se) = two_sum(t1, zero.sub(vh));
-    let (rh, rl) = fast_two_sum(s, se.sub(vl).sub(kd.mul(V::splat(PI_64[2]))));
+    // k PI_64[1] is below 2^-34, so its rounding (2^-87) does not matter;
+    // the fast two-sum is exact when |t1| >= |vh|, and otherwise r is below
+    // 2^-33 and the error of its low part below 2^-86.
+    let vh = kd.mul(V::splat(PI_64[1]));
+    let (s, se) = fast_two_sum(t1, zero.sub(vh));
+    let (rh, rl) = (s, se.sub(kd.mul(V::splat(PI_64[2]))));
     let (qh, ql) = two_prod(rh, rh);
     // sin r = rh + rl_s + s3, cos r = 1 - qh/2 + c4.
     let mut ps = V::splat(SIN_COEF[3]);

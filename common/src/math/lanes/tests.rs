@@ -364,7 +364,7 @@ unsafe fn fallback_counts(n: usize) -> (u32, u32, u32) {
 #[cfg(target_arch = "x86_64")]
 fn the_rounding_tests_rarely_fall_back() {
     // Not a correctness condition (a fallback is exact too), but the speed-up
-    // depends on it: expected rates are about 2^-15 (exp), 2^-19 (f32 exp)
+    // depends on it: expected rates are about 2^-9.5 (exp), 2^-17 (f32 exp)
     // and 2^-9 (sincos).
     if Path::detect() == Path::Portable {
         return;
@@ -374,7 +374,7 @@ fn the_rounding_tests_rarely_fall_back() {
     let (exp_fail, f32_fail, sc_fail) = unsafe { fallback_counts(n) };
     eprintln!("fallbacks in {n}: exp {exp_fail}, f32 exp {f32_fail}, sincos {sc_fail}");
     assert!(
-        exp_fail * 1000 < n as u32,
+        exp_fail * 200 < n as u32,
         "exp fell back {exp_fail} times in {n}"
     );
     assert!(
