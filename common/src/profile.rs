@@ -371,6 +371,8 @@ pub fn pie_slice_estimate(dy: f64, dx: f64, h: f64) -> Option<usize> {
     {
         return None;
     }
+    // b is finite here; the same comparisons as the formula's.
+    #[allow(clippy::manual_range_contains)]
     Some(if b >= PIE_BOUNDS[0] || b < PIE_BOUNDS[1] {
         0
     } else if b < PIE_BOUNDS[2] {
