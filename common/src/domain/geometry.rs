@@ -202,11 +202,20 @@ fn ray_readings_v<V: Simd>(walls: &[Wall], p: Point, dx: &[f64], dy: &[f64], ran
         // bot = 0 gives r = +-inf or NaN, which fails 0 < r < 1 as the scalar skip does.
         let bot = bax.mul(dcy).sub(bay.mul(dcx));
         let r = acy.mul(dcx).sub(acx.mul(dcy)).div(bot);
+        // The scalar early-outs, per wall for all lanes at once (a lane
+        // that fails a test is masked out below anyway).
+        let r_in = V::and(r.gt(zero), one.gt(r));
+        if V::mask_bits(r_in) == 0 {
+            continue;
+        }
         let s = V::splat((a.1 - c.1) * (b.0 - a.0) - (a.0 - c.0) * (b.1 - a.1)).div(bot);
+        let inside = V::and(r_in, V::and(s.gt(zero), one.gt(s)));
+        if V::mask_bits(inside) == 0 {
+            continue;
+        }
         let hit = (V::splat(a.0).add(r.mul(bax)), V::splat(a.1).add(r.mul(bay)));
         let (dx, dy) = (px.sub(hit.0), py.sub(hit.1));
         let dist = dx.mul(dx).add(dy.mul(dy)).sqrt();
-        let inside = V::and(V::and(r.gt(zero), one.gt(r)), V::and(s.gt(zero), one.gt(s)));
         reading = V::select(V::and(inside, dist.lt(reading)), dist, reading);
     }
     reading
