@@ -35,6 +35,9 @@ pub struct BenchRow {
     pub decode_share: f64,
     /// Mean fitness (a check that the work was real).
     pub mean_fitness: f64,
+    /// The SIMD lane path evaluation ran on (`avx512`, `avx2`, `portable`;
+    /// `MBH_LANES` caps it); every path gives the same bits.
+    pub lanes: &'static str,
 }
 
 /// Hidden neurons of the i-th bench genome: 0 to 3, as in early evolution.
@@ -71,6 +74,7 @@ fn run<P: Profile>(domain: Domain, method: Method, genomes: usize, seed: u64) ->
         ns_per_robot_step: secs * 1e9 / robot_steps as f64,
         decode_share: decode.as_secs_f64() / secs,
         mean_fitness: fitness / genomes as f64,
+        lanes: common::math::lanes::Path::detect_arithmetic().as_str(),
     }
 }
 
@@ -91,12 +95,20 @@ pub fn bench(
 /// A human-readable table of rows.
 pub fn table(rows: &[BenchRow]) -> String {
     let mut s = format!(
-        "{:<12} {:<4} {:<9} {:>7} {:>10} {:>14} {:>11} {:>7}\n",
-        "domain", "meth", "profile", "genomes", "evals/s", "robot-steps/s", "ns/r-step", "decode"
+        "{:<12} {:<4} {:<9} {:>7} {:>10} {:>14} {:>11} {:>7} {:>9}\n",
+        "domain",
+        "meth",
+        "profile",
+        "genomes",
+        "evals/s",
+        "robot-steps/s",
+        "ns/r-step",
+        "decode",
+        "lanes"
     );
     for r in rows {
         s += &format!(
-            "{:<12} {:<4} {:<9} {:>7} {:>10.1} {:>14.3e} {:>11.1} {:>6.1}%\n",
+            "{:<12} {:<4} {:<9} {:>7} {:>10.1} {:>14.3e} {:>11.1} {:>6.1}% {:>9}\n",
             r.domain.as_str(),
             r.method.as_str(),
             r.profile.as_str(),
@@ -104,7 +116,8 @@ pub fn table(rows: &[BenchRow]) -> String {
             r.evaluations_per_second,
             r.robot_steps_per_second,
             r.ns_per_robot_step,
-            r.decode_share * 100.0
+            r.decode_share * 100.0,
+            r.lanes
         );
     }
     s

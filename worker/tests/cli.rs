@@ -207,6 +207,76 @@ fn fingerprint_is_stable_across_processes() {
     assert!(fp.trim().chars().all(|c| c.is_ascii_hexdigit()));
 }
 
+/// Every lane path (`MBH_LANES` caps it: AVX-512, AVX2, the scalar calls)
+/// gives the same fingerprint and the same evaluations of golden genomes
+/// in every domain, in separate processes. On a CPU without a path the cap
+/// changes nothing, and the test still passes (it then proves less).
+#[test]
+fn every_lane_path_gives_the_same_bits() {
+    let run = |lanes: &str, args: &[&str]| {
+        let o = Command::new(WORKER)
+            .args(args)
+            .env("MBH_LANES", lanes)
+            .output()
+            .expect("run worker");
+        assert!(o.status.success(), "{lanes} {args:?}");
+        o.stdout
+    };
+    for (file, domain, method) in [
+        ("team_patrol-MT2-h1gauss-o59.json", "team_patrol", "MT"),
+        ("two_rooms-2M-init-o7.json", "two_rooms", "2M"),
+        ("lone_patrol-MT3-init-o6.json", "lone_patrol", "MT"),
+        ("dual_task-1M-h1gauss-o22.json", "dual_task", "1M"),
+    ] {
+        let g = golden(file);
+        for profile in ["corrected", "original"] {
+            let args = [
+                "eval",
+                "--genome",
+                &g,
+                "--domain",
+                domain,
+                "--method",
+                method,
+                "--profile",
+                profile,
+            ];
+            let widest = run("avx512", &args);
+            for lanes in ["avx2", "portable"] {
+                assert_eq!(run(lanes, &args), widest, "{file} {profile} {lanes}");
+            }
+        }
+    }
+    // The cap is honoured: bench reports the path it ran on.
+    let bench = |lanes: &str| -> String {
+        let out = run(
+            lanes,
+            &[
+                "bench",
+                "--genomes",
+                "1",
+                "--domain",
+                "dual_task",
+                "--method",
+                "1M",
+                "--json",
+            ],
+        );
+        let v: Value = serde_json::from_slice(out.split(|&b| b == b'\n').next().unwrap()).unwrap();
+        v["lanes"].as_str().unwrap().to_string()
+    };
+    assert_eq!(bench("portable"), "portable");
+    let widest_path = bench("avx512");
+    assert!(["avx512", "avx2", "portable"].contains(&widest_path.as_str()));
+    if widest_path != "portable" {
+        assert_eq!(bench("avx2"), "avx2");
+    }
+    let widest = run("avx512", &["fingerprint"]);
+    for lanes in ["avx2", "portable"] {
+        assert_eq!(run(lanes, &["fingerprint"]), widest, "fingerprint {lanes}");
+    }
+}
+
 #[test]
 fn bench_prints_figures_per_domain() {
     let o = worker(&["bench", "--genomes", "2", "--method", "1M,MT", "--json"]);

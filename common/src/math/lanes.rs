@@ -463,6 +463,15 @@ impl Path {
         path
     }
 
+    /// The path's name, as [`PATH_ENV`] takes it.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Path::Avx512 => "avx512",
+            Path::Avx2 => "avx2",
+            Path::Portable => "portable",
+        }
+    }
+
     /// Every arithmetic path this CPU can run, widest first (for tests).
     pub fn available_arithmetic() -> Vec<Path> {
         let mut out = Vec::new();
