@@ -320,6 +320,11 @@ impl<N: Scalar> Brain<N> {
         self.src.len()
     }
 
+    /// [`Brain::target_links`], or `None` past the last target.
+    pub fn try_target_links(&self, t: usize) -> Option<(Vec<(usize, N)>, N)> {
+        (t < self.n_targets).then(|| self.target_links(t))
+    }
+
     /// The links into target t (hidden, outputs, preference) as (source, weight), and its bias.
     pub fn target_links(&self, t: usize) -> (Vec<(usize, N)>, N) {
         let (a, b) = (self.offsets[t] as usize, self.offsets[t + 1] as usize);

@@ -40,11 +40,17 @@ pub struct QueryPoint<N> {
 #[derive(Debug, Clone)]
 pub struct Program(Vec<u32>);
 
+/// Most queries [`Cppn::query_program_lanes`] runs at once (the widest
+/// path's f64 lanes).
+pub const QUERY_LANES: usize = 8;
+
 /// A genome's CPPN, ready to query many times.
 #[derive(Debug, Clone)]
 pub struct Cppn<N> {
     /// Values of every slot: 0 = bias, then inputs in id order, then computed nodes.
     values: Vec<N>,
+    /// The same per lane, for [`Cppn::query_program_lanes`].
+    lane_values: Vec<[N; QUERY_LANES]>,
     ops: Vec<Op>,
     /// (source slot, weight), per op in innovation order, back edges left out.
     terms: Vec<(u32, N)>,
@@ -147,8 +153,11 @@ impl<N: Scalar> Cppn<N> {
         }
         let mut values = vec![N::ZERO; next as usize];
         values[0] = N::ONE;
+        let mut lane_values = vec![[N::ZERO; QUERY_LANES]; next as usize];
+        lane_values[0] = [N::ONE; QUERY_LANES];
         Cppn {
             values,
+            lane_values,
             ops,
             terms,
             input_slots,
@@ -208,6 +217,61 @@ impl<N: Scalar> Cppn<N> {
         out: &mut [N],
     ) {
         self.run(program.0.iter().map(|&k| k as usize), p, z, s, out);
+    }
+
+    /// [`Cppn::query_program`] of the first `n <= W` of `points` at once, the
+    /// queries in SIMD lanes (each lane does the scalar query's operations in
+    /// its order; activations through `Scalar::cppn_batch`): query q's
+    /// outputs go to `out[q * O..(q + 1) * O]`. `W` is 4 or 8 inside a
+    /// function compiled with AVX2+FMA or AVX-512, else 0 ... 8 works but
+    /// without lanes.
+    ///
+    /// # Panics
+    /// If `n` exceeds `W` (or [`QUERY_LANES`]) or `out` is too short.
+    #[inline(always)]
+    pub fn query_program_lanes<const W: usize>(
+        &mut self,
+        program: &Program,
+        points: impl Fn(usize) -> QueryPoint<N>,
+        n: usize,
+        z: N,
+        s: N,
+        out: &mut [N],
+    ) {
+        assert!(n <= W && W <= QUERY_LANES && n > 0);
+        let o = self.output_slots.len();
+        let v = &mut self.lane_values;
+        // Lanes past n repeat query 0 (their results are dropped).
+        let p: [QueryPoint<N>; QUERY_LANES] =
+            std::array::from_fn(|q| points(if q < n { q } else { 0 }));
+        for (i, slot) in self.input_slots.iter().enumerate() {
+            if let Some(slot) = *slot {
+                v[slot as usize] = std::array::from_fn(|q| match i {
+                    0 => p[q].x1,
+                    1 => p[q].y1,
+                    2 => p[q].x2,
+                    3 => p[q].y2,
+                    4 => z,
+                    _ => s,
+                });
+            }
+        }
+        for &k in &program.0 {
+            let op = &self.ops[k as usize];
+            let mut acc = [N::ZERO; QUERY_LANES];
+            for &(src, w) in &self.terms[op.start as usize..op.end as usize] {
+                let x = &v[src as usize];
+                for q in 0..W {
+                    acc[q] = acc[q] + w * x[q];
+                }
+            }
+            v[op.slot as usize] = N::cppn_batch::<W>(op.activation, &acc);
+        }
+        for q in 0..n {
+            for (j, &slot) in self.output_slots.iter().enumerate() {
+                out[q * o + j] = v[slot as usize][q];
+            }
+        }
     }
 
     /// Evaluates the ops `ops` (ascending indices) and writes every output.

@@ -11,6 +11,8 @@
 use std::fmt::Debug;
 use std::ops::{Add, Div, Mul, Neg, Sub};
 
+use crate::cppn::QUERY_LANES;
+use crate::genome::Activation;
 use crate::math;
 use crate::math::lanes::{self, EXP_BATCH};
 use crate::names::ProfileKind;
@@ -57,6 +59,12 @@ pub trait Scalar:
     /// function compiled with AVX2+FMA or AVX-512 (elsewhere the result is
     /// the same, only slow).
     fn sigmoid_batch<const W: usize>(v: &[Self; EXP_BATCH], n: usize) -> [Self; EXP_BATCH];
+    /// The CPPN activation `act` of [`QUERY_LANES`] values with the lane
+    /// transcendentals, `W` lanes at a time (0: one scalar call each), with
+    /// exactly the bits of [`Scalar::bipolar_sigmoid`], [`Scalar::gaussian`],
+    /// [`Scalar::sine`] or `abs`; the same width rule as
+    /// [`Scalar::sigmoid_batch`].
+    fn cppn_batch<const W: usize>(act: Activation, v: &[Self; QUERY_LANES]) -> [Self; QUERY_LANES];
 }
 
 /// Slope of both sigmoids (`docs/spec/evolution.md` sections 1 and 2).
@@ -103,8 +111,35 @@ impl Scalar for f64 {
         if W == 0 {
             return v.map(Scalar::sigmoid);
         }
-        let e = lanes::exp_wide::<W>(&v.map(|x| -SIGMOID_SLOPE * x), n);
+        let e = lanes::exp_wide::<W, EXP_BATCH>(&v.map(|x| -SIGMOID_SLOPE * x), n);
         e.map(|e| 1.0 / (1.0 + e))
+    }
+    #[inline(always)]
+    fn cppn_batch<const W: usize>(act: Activation, v: &[Self; QUERY_LANES]) -> [Self; QUERY_LANES] {
+        const Q: usize = QUERY_LANES;
+        match act {
+            Activation::Abs => v.map(f64::abs),
+            _ if W == 0 => v.map(|x| match act {
+                Activation::BipolarSigmoid => x.bipolar_sigmoid(),
+                Activation::Gaussian => x.gaussian(),
+                _ => x.sine(),
+            }),
+            Activation::BipolarSigmoid => {
+                let e = lanes::exp_wide::<W, Q>(&v.map(|x| -SIGMOID_SLOPE * x), Q);
+                e.map(|e| 2.0 / (1.0 + e) - 1.0)
+            }
+            Activation::Gaussian => {
+                let e = lanes::exp_wide::<W, Q>(
+                    &v.map(|x| {
+                        let t = GAUSSIAN_SCALE * x;
+                        -(t * t)
+                    }),
+                    Q,
+                );
+                e.map(|e| 2.0 * e - 1.0)
+            }
+            Activation::Sine => lanes::sin_wide::<W, Q>(&v.map(|x| SINE_SCALE * x), Q),
+        }
     }
 }
 
@@ -154,8 +189,39 @@ impl Scalar for f32 {
         if W == 0 {
             return v.map(Scalar::sigmoid);
         }
-        let e = lanes::exp_f32_wide::<W>(&v.map(|x| -(SIGMOID_SLOPE as f32) * x), n);
+        let e = lanes::exp_f32_wide::<W, EXP_BATCH>(&v.map(|x| -(SIGMOID_SLOPE as f32) * x), n);
         e.map(|e| 1.0f32 / (1.0f32 + e))
+    }
+    /// The same f32 and f64 operations around the lane transcendentals.
+    #[inline(always)]
+    fn cppn_batch<const W: usize>(act: Activation, v: &[Self; QUERY_LANES]) -> [Self; QUERY_LANES] {
+        const Q: usize = QUERY_LANES;
+        match act {
+            Activation::Abs => v.map(f32::abs),
+            _ if W == 0 => v.map(|x| match act {
+                Activation::BipolarSigmoid => x.bipolar_sigmoid(),
+                Activation::Gaussian => x.gaussian(),
+                _ => x.sine(),
+            }),
+            Activation::BipolarSigmoid => {
+                let e = lanes::exp_f32_wide::<W, Q>(&v.map(|x| -(SIGMOID_SLOPE as f32) * x), Q);
+                e.map(|e| 2.0f32 / (1.0f32 + e) - 1.0f32)
+            }
+            Activation::Gaussian => {
+                let e = lanes::exp_wide::<W, Q>(
+                    &v.map(|x| {
+                        let t = x as f64 * GAUSSIAN_SCALE;
+                        -(t * t)
+                    }),
+                    Q,
+                );
+                e.map(|e| (2.0 * e - 1.0) as f32)
+            }
+            Activation::Sine => {
+                lanes::sin_wide::<W, Q>(&v.map(|x| (SINE_SCALE as f32 * x) as f64), Q)
+                    .map(|s| s as f32)
+            }
+        }
     }
 }
 

@@ -12,6 +12,7 @@
 
 use crate::brain::{Brain, BrainBuilder};
 use crate::cppn::{Cppn, Program, QueryPoint};
+use crate::math::lanes::Path;
 use crate::names::{Domain, Method};
 use crate::profile::{Profile, Scalar};
 
@@ -234,8 +235,57 @@ impl<N: Scalar> Decoder<N> {
         self.plan.iter().map(|t| 1 + t.links.len()).sum()
     }
 
-    /// Decodes the given modules with CPPN inputs z and S, from one set of queries.
+    /// Decodes the given modules with CPPN inputs z and S, from one set of
+    /// queries, the link queries in SIMD lanes where the CPU has them.
     pub fn decode(&mut self, modules: &[usize], z: f64, s: f64) -> Vec<Brain<N>> {
+        match Path::detect() {
+            // SAFETY: the detected path's features are present.
+            #[cfg(target_arch = "x86_64")]
+            Path::Avx512 => unsafe { self.decode_avx512(modules, z, s) },
+            // SAFETY: as above.
+            #[cfg(target_arch = "x86_64")]
+            Path::Avx2 => unsafe { self.decode_avx2(modules, z, s) },
+            _ => self.decode_with::<0>(modules, z, s),
+        }
+    }
+
+    /// [`Decoder::decode`] on a given lane path (the tests run every path the CPU has).
+    ///
+    /// # Panics
+    /// If the CPU lacks the path.
+    pub fn decode_on(&mut self, path: Path, modules: &[usize], z: f64, s: f64) -> Vec<Brain<N>> {
+        match path {
+            #[cfg(target_arch = "x86_64")]
+            Path::Avx512 => {
+                assert!(std::arch::is_x86_feature_detected!("avx512f"));
+                // SAFETY: AVX-512F checked (FMA is implied by the path).
+                unsafe { self.decode_avx512(modules, z, s) }
+            }
+            #[cfg(target_arch = "x86_64")]
+            Path::Avx2 => {
+                assert!(std::arch::is_x86_feature_detected!("avx2"));
+                // SAFETY: AVX2 checked (FMA is implied by the path).
+                unsafe { self.decode_avx2(modules, z, s) }
+            }
+            _ => self.decode_with::<0>(modules, z, s),
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,fma")]
+    unsafe fn decode_avx512(&mut self, modules: &[usize], z: f64, s: f64) -> Vec<Brain<N>> {
+        self.decode_with::<8>(modules, z, s)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn decode_avx2(&mut self, modules: &[usize], z: f64, s: f64) -> Vec<Brain<N>> {
+        self.decode_with::<4>(modules, z, s)
+    }
+
+    /// The queries `W` link queries at a time (0: one by one), then the brains.
+    #[inline(always)]
+    fn decode_with<const W: usize>(&mut self, modules: &[usize], z: f64, s: f64) -> Vec<Brain<N>> {
         let (z, s) = (N::from_f64(z), N::from_f64(s));
         let o = self.cppn.outputs();
         let mut at = 0;
@@ -253,10 +303,25 @@ impl<N: Scalar> Decoder<N> {
             } else {
                 &self.weight_ops
             };
-            for (_, p) in &t.links {
-                self.cppn
-                    .query_program(ops, *p, z, s, &mut self.results[at..at + o]);
-                at += o;
+            if W == 0 {
+                for (_, p) in &t.links {
+                    self.cppn
+                        .query_program(ops, *p, z, s, &mut self.results[at..at + o]);
+                    at += o;
+                }
+            } else {
+                for chunk in t.links.chunks(W) {
+                    let n = chunk.len();
+                    self.cppn.query_program_lanes::<W>(
+                        ops,
+                        |q| chunk[q].1,
+                        n,
+                        z,
+                        s,
+                        &mut self.results[at..at + n * o],
+                    );
+                    at += n * o;
+                }
             }
         }
         let n_in = self.layout.inputs.len();
@@ -321,5 +386,70 @@ mod tests {
         let pos: f64 = links.iter().map(|l| l.1).filter(|&w| w > 0.0).sum();
         let neg: f64 = links.iter().map(|l| l.1).filter(|&w| w < 0.0).sum();
         assert!((pos - 3.0).abs() < 1e-12 && (neg + 3.0).abs() < 1e-12);
+    }
+}
+
+/// Lane decoding against one-by-one decoding: every brain, link and bias the
+/// same bits on every path, for sample genomes of every domain, method and
+/// profile with up to 6 hidden CPPN nodes (every activation function).
+#[cfg(test)]
+mod lane_tests {
+    use super::*;
+    use crate::profile::{Corrected, Original, Profile};
+    use crate::sample::sample_genome;
+
+    fn check<P: Profile>() {
+        for &domain in Domain::ALL {
+            for &method in Method::ALL {
+                for seed in 0..6u64 {
+                    let g = sample_genome(domain, method, 900 + seed, seed as usize);
+                    let k = method.outputs_per_module();
+                    let decode = |path: Path| {
+                        let layout = Layout::new::<P>(domain, method);
+                        let mut d = Decoder::new(layout, Cppn::<P::Net>::new(&g), k);
+                        let modules: Vec<usize> = (0..g.modules()).collect();
+                        d.decode_on(path, &modules, -1.0, 0.5)
+                    };
+                    let want = decode(Path::Portable);
+                    for path in Path::available() {
+                        let got = decode(path);
+                        assert_eq!(got.len(), want.len());
+                        for (b, (x, y)) in got.iter().zip(&want).enumerate() {
+                            assert_eq!(
+                                x.links(),
+                                y.links(),
+                                "{domain:?} {method:?} {path:?} brain {b}"
+                            );
+                            for t in 0.. {
+                                let Some((lx, bx)) = x.try_target_links(t) else {
+                                    break;
+                                };
+                                let (ly, by) = y.target_links(t);
+                                assert_eq!(bx.to_f64().to_bits(), by.to_f64().to_bits());
+                                let bits = |l: &[(usize, P::Net)]| -> Vec<(usize, u64)> {
+                                    l.iter().map(|&(s, w)| (s, w.to_f64().to_bits())).collect()
+                                };
+                                assert_eq!(
+                                    bits(&lx),
+                                    bits(&ly),
+                                    "{domain:?} {method:?} {:?} {path:?} target {t}",
+                                    P::KIND
+                                );
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn lane_decoding_has_the_bits_of_one_by_one_in_f64() {
+        check::<Corrected>();
+    }
+
+    #[test]
+    fn lane_decoding_has_the_bits_of_one_by_one_in_f32() {
+        check::<Original>();
     }
 }

@@ -568,31 +568,61 @@ unsafe fn sin_cos_avx2(x: &[f64; 8], n: usize, out: &mut [(f64, f64)]) {
 /// target columns, `crate::brain::MAX_TARGETS`).
 pub const EXP_BATCH: usize = 16;
 
-/// `f32(exp(x as f64))` of the first `n` of [`EXP_BATCH`] arguments (at
-/// least; the rest may be 0), `W` lanes at a time: 8 (AVX-512) or 4 (AVX2),
-/// only inside a function compiled with those features; any other width
-/// makes one scalar call each.
+/// `f32(exp(x as f64))` of the first `n` of `N` arguments (at least; the
+/// rest may be 0; `N` a multiple of `W`), `W` lanes at a time: 8 (AVX-512)
+/// or 4 (AVX2), only inside a function compiled with those features; any
+/// other width makes one scalar call each.
 #[inline(always)]
-pub fn exp_f32_wide<const W: usize>(x: &[f32; EXP_BATCH], n: usize) -> [f32; EXP_BATCH] {
+pub fn exp_f32_wide<const W: usize, const N: usize>(x: &[f32; N], n: usize) -> [f32; N] {
     match W {
         #[cfg(target_arch = "x86_64")]
-        8 => exp_f32_v::<Avx512, EXP_BATCH>(x, n),
+        8 => exp_f32_v::<Avx512, N>(x, n),
         #[cfg(target_arch = "x86_64")]
-        4 => exp_f32_v::<Avx2, EXP_BATCH>(x, n),
+        4 => exp_f32_v::<Avx2, N>(x, n),
         _ => x.map(|v| super::exp(v as f64) as f32),
     }
 }
 
-/// `exp(x)` of the first `n` of [`EXP_BATCH`] arguments, as [`exp_f32_wide`].
+/// `exp(x)` of the first `n` of `N` arguments, as [`exp_f32_wide`].
 #[inline(always)]
-pub fn exp_wide<const W: usize>(x: &[f64; EXP_BATCH], n: usize) -> [f64; EXP_BATCH] {
+pub fn exp_wide<const W: usize, const N: usize>(x: &[f64; N], n: usize) -> [f64; N] {
     match W {
         #[cfg(target_arch = "x86_64")]
-        8 => exp_v::<Avx512, EXP_BATCH>(x, n),
+        8 => exp_v::<Avx512, N>(x, n),
         #[cfg(target_arch = "x86_64")]
-        4 => exp_v::<Avx2, EXP_BATCH>(x, n),
+        4 => exp_v::<Avx2, N>(x, n),
         _ => x.map(super::exp),
     }
+}
+
+/// `sin(x)` of the first `n` of `N` arguments, as [`exp_f32_wide`], bit for
+/// bit [`super::sin`] (the sincos kernel; its sine is correctly rounded).
+#[inline(always)]
+pub fn sin_wide<const W: usize, const N: usize>(x: &[f64; N], n: usize) -> [f64; N] {
+    match W {
+        #[cfg(target_arch = "x86_64")]
+        8 => sin_v::<Avx512, N>(x, n),
+        #[cfg(target_arch = "x86_64")]
+        4 => sin_v::<Avx2, N>(x, n),
+        _ => x.map(super::sin),
+    }
+}
+
+/// `sin(x)` of the first `n` of `N` arguments (`N` a multiple of `V::W`).
+#[inline(always)]
+fn sin_v<V: Simd, const N: usize>(x: &[f64; N], n: usize) -> [f64; N] {
+    let mut out = [0.0f64; N];
+    for c in (0..n.min(N)).step_by(V::W) {
+        let (s, _, ok) = sin_cos_kernel(V::load(&x[c..]));
+        s.store(&mut out[c..]);
+        let mut bad = undecided::<V>(ok, V::W);
+        while bad != 0 {
+            let i = c + bad.trailing_zeros() as usize;
+            out[i] = super::sin(x[i]);
+            bad &= bad - 1;
+        }
+    }
+    out
 }
 
 /// `f32(exp(x as f64))` of 16 arguments on `path`, bit for bit the scalar call.
@@ -642,25 +672,25 @@ pub fn exp_batch(path: Path, x: &[f64; EXP_BATCH]) -> [f64; EXP_BATCH] {
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,fma")]
 unsafe fn exp_f32_avx512(x: &[f32; EXP_BATCH]) -> [f32; EXP_BATCH] {
-    exp_f32_wide::<8>(x, EXP_BATCH)
+    exp_f32_wide::<8, EXP_BATCH>(x, EXP_BATCH)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn exp_f32_avx2(x: &[f32; EXP_BATCH]) -> [f32; EXP_BATCH] {
-    exp_f32_wide::<4>(x, EXP_BATCH)
+    exp_f32_wide::<4, EXP_BATCH>(x, EXP_BATCH)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,fma")]
 unsafe fn exp_avx512(x: &[f64; EXP_BATCH]) -> [f64; EXP_BATCH] {
-    exp_wide::<8>(x, EXP_BATCH)
+    exp_wide::<8, EXP_BATCH>(x, EXP_BATCH)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn exp_avx2(x: &[f64; EXP_BATCH]) -> [f64; EXP_BATCH] {
-    exp_wide::<4>(x, EXP_BATCH)
+    exp_wide::<4, EXP_BATCH>(x, EXP_BATCH)
 }
 
 #[cfg(test)]
