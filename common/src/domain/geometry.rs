@@ -322,22 +322,48 @@ impl WallGrid {
         let nx = ((hi.0 + reach - origin.0) / cell).ceil() as usize + 1;
         let ny = ((hi.1 + reach - origin.1) / cell).ceil() as usize + 1;
         let half_diagonal = cell * std::f64::consts::SQRT_2 / 2.0;
+        let center = |i: usize, j: usize| {
+            (
+                origin.0 + (i as f64 + 0.5) * cell,
+                origin.1 + (j as f64 + 0.5) * cell,
+            )
+        };
+        let within =
+            |w: &Wall, c: Point, r: f64| segment_distance(w, c) <= r + half_diagonal + CULL_MARGIN;
+        // Per cell, the walls in reach, in the walls' order. Each wall is
+        // tested only on the cells around its box: a centre farther than
+        // the reach (plus a cell and a unit, far above rounding) from the
+        // box is farther than that from the segment, so the predicate is
+        // false there and the lists are those of testing every cell.
+        let pad = reach + half_diagonal + CULL_MARGIN + cell + 1.0;
+        let index =
+            |v: f64, o: f64, n: usize| (((v - o) / cell).floor().max(0.0) as usize).min(n - 1);
+        let boxes: Vec<(usize, usize, usize, usize)> = walls
+            .iter()
+            .map(|w| {
+                (
+                    index(w.a.0.min(w.b.0) - pad, origin.0, nx),
+                    index(w.a.0.max(w.b.0) + pad, origin.0, nx),
+                    index(w.a.1.min(w.b.1) - pad, origin.1, ny),
+                    index(w.a.1.max(w.b.1) + pad, origin.1, ny),
+                )
+            })
+            .collect();
         let (mut offsets, mut disc_offsets) = (vec![0u32], vec![0u32]);
         let (mut near, mut near_disc) = (Vec::new(), Vec::new());
         for j in 0..ny {
             for i in 0..nx {
-                let c = (
-                    origin.0 + (i as f64 + 0.5) * cell,
-                    origin.1 + (j as f64 + 0.5) * cell,
-                );
-                let within = |r: f64| {
-                    move |w: &&Wall| segment_distance(w, c) <= r + half_diagonal + CULL_MARGIN
-                };
-                let start = near.len();
-                near.extend(walls.iter().filter(within(reach)));
+                let c = center(i, j);
+                for (w, &(i0, i1, j0, j1)) in walls.iter().zip(&boxes) {
+                    if (i0..=i1).contains(&i) && (j0..=j1).contains(&j) && within(w, c, reach) {
+                        near.push(*w);
+                        // A subset of the ray list (disc_reach <= reach), in its order.
+                        if within(w, c, disc_reach) {
+                            near_disc.push(*w);
+                        }
+                    }
+                }
                 offsets.push(near.len() as u32);
-                // A subset of the ray list (disc_reach <= reach), in its order.
-                near_disc.extend(near[start..].iter().filter(within(disc_reach)));
                 disc_offsets.push(near_disc.len() as u32);
             }
         }
@@ -473,6 +499,60 @@ mod tests {
                     if (d - 6.5).abs() > 1e-9 {
                         assert_eq!(touches(w, p, 6.5), d < 6.5, "p={p:?} wall {w:?} d={d}");
                     }
+                }
+            }
+        }
+    }
+
+    /// The grid's lists are those of testing every wall on every cell.
+    #[test]
+    fn the_grid_lists_every_wall_in_reach_of_each_cell() {
+        use crate::domain::{dual_task, maze_robot, patrol, two_rooms};
+        for (walls, range, radius, cell) in [
+            (&patrol::PLUS_MAZE[..], patrol::RANGE, patrol::RADIUS, 8.0),
+            (
+                &dual_task::HALLWAY[..],
+                maze_robot::RANGE,
+                maze_robot::RADIUS,
+                16.0,
+            ),
+            (
+                &two_rooms::WALLS[..],
+                maze_robot::RANGE,
+                maze_robot::RADIUS,
+                16.0,
+            ),
+            (
+                &two_rooms::WALLS[..],
+                maze_robot::RANGE,
+                maze_robot::RADIUS,
+                5.0,
+            ),
+        ] {
+            let g = WallGrid::new(walls, range, radius, cell);
+            let half_diagonal = cell * std::f64::consts::SQRT_2 / 2.0;
+            for j in 0..g.ny {
+                for i in 0..g.nx {
+                    let k = j * g.nx + i;
+                    let c = (
+                        g.origin.0 + (i as f64 + 0.5) * cell,
+                        g.origin.1 + (j as f64 + 0.5) * cell,
+                    );
+                    let brute = |r: f64| -> Vec<Wall> {
+                        walls
+                            .iter()
+                            .filter(|w| segment_distance(w, c) <= r + half_diagonal + CULL_MARGIN)
+                            .copied()
+                            .collect()
+                    };
+                    assert_eq!(
+                        &g.near[g.offsets[k] as usize..g.offsets[k + 1] as usize],
+                        &brute(range)[..]
+                    );
+                    assert_eq!(
+                        &g.near_disc[g.disc_offsets[k] as usize..g.disc_offsets[k + 1] as usize],
+                        &brute(radius)[..]
+                    );
                 }
             }
         }

@@ -11,11 +11,11 @@
 //! every dispatch path (`docs/performance.md` section 6 has the proofs' runs
 //! and the error analysis in full).
 //!
-//! The kernels are plain Rust over fixed-size arrays, `#[inline(always)]`,
-//! so each caller compiled with `#[target_feature]` (AVX2+FMA, AVX-512) gets
-//! them vectorised by the compiler at its own width; IEEE add, multiply and
-//! fused multiply-add are correctly rounded per lane exactly as in scalar
-//! code, and Rust never contracts or reassociates floating-point operations.
+//! The kernels are written once, generic over `super::simd::Simd` (AVX2+FMA
+//! with 4 f64 lanes, AVX-512 with 8), `#[inline(always)]`, and compiled
+//! inside the `#[target_feature]` functions that [`Path::detect`] picks
+//! at run time; IEEE add, multiply, divide, square root and fused
+//! multiply-add are correctly rounded per lane exactly as in scalar code.
 //! Written by hand because no crate offers correctly rounded lane functions
 //! (SLEEF and its ports are 1-ulp, not correctly rounded).
 //!
@@ -23,16 +23,19 @@
 //!   rounds the f64 `exp` of an f32 argument to f32. Only that rounding
 //!   matters, so the kernel is plain f64 (the table's high parts and a
 //!   degree-4 polynomial, relative error below 2^-44.4) and the test asks
-//!   whether both ends of the interval round to the same f32. Proved on all 2^32 f32 arguments
-//!   (`every_f32_sigmoid_argument`, ignored; CI runs a sample).
-//! - `exp_v`: the correctly rounded f64 `exp` (the `corrected`
-//!   sigmoid): a double-double result with relative error below 2^-72, from
-//!   a 64-entry table of 2^(i/64) and a degree-7 polynomial; the test is
-//!   CORE-MATH's own (`fh + (fl - eps) == fh + (fl + eps)`).
+//!   whether both ends of the interval round to the same f32. Checked on
+//!   all 2^32 f32 arguments (`every_f32_sigmoid_argument`, ignored; CI
+//!   runs a sample of a million).
+//! - `exp_v`: the correctly rounded f64 `exp` (the `corrected` sigmoid and
+//!   the CPPN's bipolar sigmoid and Gaussian): a double-double result with
+//!   relative error below 2^-65.2, from a 64-entry double-double table of
+//!   2^(i/64) and a degree-7 polynomial; the test is CORE-MATH's own
+//!   (`fh + (fl - eps) == fh + (fl + eps)`).
 //! - `sin_cos_v`: correctly rounded sin and cos for |x| <= 64 (the
 //!   domains' headings plus ray angles stay within about 4.5): reduction by
-//!   multiples of pi/64 (exact in three parts), a 128-entry double-double
-//!   table of sin(j*pi/64) and short polynomials; absolute error below 2^-68.
+//!   multiples of pi/64 (in three parts, the first product exact), a
+//!   128-entry double-double table of sin(j*pi/64) and short polynomials;
+//!   absolute error below 2^-68.7, relative below 2^-63.5 for |x| <= pi/128.
 
 use std::sync::atomic::{AtomicU8, Ordering};
 
@@ -268,7 +271,7 @@ fn exp_v<V: Simd, const N: usize>(x: &[f64; N], n: usize) -> [f64; N] {
 /// `k * PI_64[0]` is exact); the domains' angles stay below about 4.5.
 const SINCOS_KERNEL_MAX: f64 = 64.0;
 /// The rounding test's absolute half-width: the kernel's absolute error is
-/// below 2^-68.7 (see the module's analysis), so 2^-66 holds with a margin
+/// below 2^-68.7 (see `docs/performance.md` section 6), so 2^-66 holds with a margin
 /// of 6.5.
 const SINCOS_EPS: f64 = 1.0 / (1u128 << 66) as f64;
 /// For |x| <= pi/128 (k = 0) the sine is computed without reduction error
