@@ -186,17 +186,11 @@ fn exp_f32_v<V: Simd, const N: usize>(x: &[f32; N], n: usize) -> [f32; N] {
 
 // ---------------------------------------------------------------- exp, f64 result
 
-/// Above this the lane kernel does not go (the result would leave the
-/// normal range); [`EXP_INF_ABOVE`] and beyond is +inf.
+/// Beyond +-708 the lane kernel does not go (the result would leave the
+/// normal range: overflow past 709.78, subnormal below -708.4).
 const EXP_KERNEL_MAX: f64 = 708.0;
-/// Below this the lane kernel does not go; below [`EXP_ZERO_BELOW`] the result is +0.
+/// See [`EXP_KERNEL_MAX`].
 const EXP_KERNEL_MIN: f64 = -708.0;
-/// exp(x) overflows to +inf for x above 709.79 (CORE-MATH's threshold is
-/// 0x1.62e42fefa39efp+9); 710 is past it.
-const EXP_INF_ABOVE: f64 = 710.0;
-/// exp(x) rounds to +0 for x below -745.14 (half the smallest subnormal is
-/// e^-745.13); -746 is past it.
-const EXP_ZERO_BELOW: f64 = -746.0;
 /// The rounding test's relative half-width: the double-double result's
 /// error is below 2^-65.2 (see `docs/performance.md` section 6), so 2^-63
 /// holds with a margin of 4.6; a lane fails the test with probability
@@ -235,16 +229,12 @@ fn exp_kernel<V: Simd>(x: V) -> (V, V::M) {
     let eps = fh.mul(V::splat(EXP_EPS));
     let u = fh.add(fl.sub(eps));
     let v = fh.add(fl.add(eps));
-    let inf = x.gt(V::splat(EXP_INF_ABOVE));
-    let zero = x.lt(V::splat(EXP_ZERO_BELOW));
-    let res = V::select(
-        inf,
-        V::splat(f64::INFINITY),
-        V::select(zero, V::splat(0.0), v.mul(scale)),
-    );
-    // NaN fails every comparison.
+    // Past the kernel's range (|x| > 708: overflow, underflow and
+    // subnormal results) and for NaN, the scalar call decides; a substrate
+    // sigmoid's argument stays below 4.9 * 63 = 309 (weights at most 3 on
+    // at most 20 sources with values in [0, 1], plus a bias of at most 3).
     let inside = x.abs_le(V::splat(EXP_KERNEL_MAX));
-    (res, V::or(V::or(inf, zero), V::and(inside, u.eq(v))))
+    (v.mul(scale), V::and(inside, u.eq(v)))
 }
 
 /// `exp(x)` of the first `n` of `N` arguments (as [`exp_f32_v`]), bit for
