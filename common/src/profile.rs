@@ -59,11 +59,11 @@ pub trait Scalar:
     /// function compiled with AVX2+FMA or AVX-512 (elsewhere the result is
     /// the same, only slow).
     fn sigmoid_batch<const W: usize>(v: &[Self; EXP_BATCH], n: usize) -> [Self; EXP_BATCH];
-    /// The CPPN activation `act` of [`QUERY_LANES`] values with the lane
-    /// transcendentals, `W` lanes at a time (0: one scalar call each), with
-    /// exactly the bits of [`Scalar::bipolar_sigmoid`], [`Scalar::gaussian`],
-    /// [`Scalar::sine`] or `abs`; the same width rule as
-    /// [`Scalar::sigmoid_batch`].
+    /// The CPPN activation `act` of the first `W` of [`QUERY_LANES`] values
+    /// (the rest unspecified) with the lane transcendentals (W = 0: every
+    /// value, one scalar call each), with exactly the bits of
+    /// [`Scalar::bipolar_sigmoid`], [`Scalar::gaussian`], [`Scalar::sine`]
+    /// or `abs`; the same width rule as [`Scalar::sigmoid_batch`].
     fn cppn_batch<const W: usize>(act: Activation, v: &[Self; QUERY_LANES]) -> [Self; QUERY_LANES];
 }
 
@@ -125,7 +125,7 @@ impl Scalar for f64 {
                 _ => x.sine(),
             }),
             Activation::BipolarSigmoid => {
-                let e = lanes::exp_wide::<W, Q>(&v.map(|x| -SIGMOID_SLOPE * x), Q);
+                let e = lanes::exp_wide::<W, Q>(&v.map(|x| -SIGMOID_SLOPE * x), W);
                 e.map(|e| 2.0 / (1.0 + e) - 1.0)
             }
             Activation::Gaussian => {
@@ -134,11 +134,11 @@ impl Scalar for f64 {
                         let t = GAUSSIAN_SCALE * x;
                         -(t * t)
                     }),
-                    Q,
+                    W,
                 );
                 e.map(|e| 2.0 * e - 1.0)
             }
-            Activation::Sine => lanes::sin_wide::<W, Q>(&v.map(|x| SINE_SCALE * x), Q),
+            Activation::Sine => lanes::sin_wide::<W, Q>(&v.map(|x| SINE_SCALE * x), W),
         }
     }
 }
@@ -204,7 +204,7 @@ impl Scalar for f32 {
                 _ => x.sine(),
             }),
             Activation::BipolarSigmoid => {
-                let e = lanes::exp_f32_wide::<W, Q>(&v.map(|x| -(SIGMOID_SLOPE as f32) * x), Q);
+                let e = lanes::exp_f32_wide::<W, Q>(&v.map(|x| -(SIGMOID_SLOPE as f32) * x), W);
                 e.map(|e| 2.0f32 / (1.0f32 + e) - 1.0f32)
             }
             Activation::Gaussian => {
@@ -213,12 +213,12 @@ impl Scalar for f32 {
                         let t = x as f64 * GAUSSIAN_SCALE;
                         -(t * t)
                     }),
-                    Q,
+                    W,
                 );
                 e.map(|e| (2.0 * e - 1.0) as f32)
             }
             Activation::Sine => {
-                lanes::sin_wide::<W, Q>(&v.map(|x| (SINE_SCALE as f32 * x) as f64), Q)
+                lanes::sin_wide::<W, Q>(&v.map(|x| (SINE_SCALE as f32 * x) as f64), W)
                     .map(|s| s as f32)
             }
         }
