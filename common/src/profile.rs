@@ -399,6 +399,55 @@ fn atan_estimate(t: f64) -> f64 {
 /// sum.
 const PIE_MARGIN_DEGREES: f64 = 1e-4;
 
+/// How close (degrees) `original`'s estimated bearing may come to a slice
+/// boundary before [`original_pie_estimate`] declines: the formula rounds
+/// its bearing to f32 twice (atan in degrees, then + 180: within 2.2e-5
+/// degrees of the true value), the estimate is within 1.3e-6, so 1e-3 is
+/// 40 times the sum.
+const ORIGINAL_PIE_MARGIN_DEGREES: f64 = 1e-3;
+
+/// `original`'s pie slice from the rotated goal's `q = y / x` and the sign
+/// of x (x != 0), without CORE-MATH's `atan`, when it is sure (`None`
+/// otherwise: the formula decides). Bearings are atan(q) in degrees (of
+/// [`ORIGINAL_PI_BEARING`]), plus 180 when x is not positive; the slices
+/// are front [-45, 45), right [45, 135), back [135, 225), left elsewhere,
+/// as the formula's [lo, hi) tests on the bearing and on it plus 360.
+#[inline]
+pub fn original_pie_estimate(q: f32, x_positive: bool) -> Option<usize> {
+    use std::f64::consts::FRAC_PI_2;
+    let q = q as f64;
+    if !q.is_finite() {
+        return None;
+    }
+    let t = q.abs();
+    let a = if t <= 1.0 {
+        atan_estimate(t)
+    } else {
+        FRAC_PI_2 - atan_estimate(1.0 / t)
+    };
+    let a = if q < 0.0 { -a } else { a };
+    let mut ang = a / ORIGINAL_PI_BEARING * 180.0;
+    if !x_positive {
+        ang += 180.0;
+    }
+    const BOUNDS: [f64; 4] = [-45.0, 45.0, 135.0, 225.0];
+    if BOUNDS
+        .iter()
+        .any(|&b| (ang - b).abs() < ORIGINAL_PIE_MARGIN_DEGREES)
+    {
+        return None;
+    }
+    Some(if (-45.0..45.0).contains(&ang) {
+        0
+    } else if (45.0..135.0).contains(&ang) {
+        1
+    } else if (135.0..225.0).contains(&ang) {
+        2
+    } else {
+        3
+    })
+}
+
 /// The `corrected` pie slice without CORE-MATH's `atan2`, when it is sure:
 /// the bearing from a cheap `atan2` (error below 2e-8 rad), and `None`
 /// (use [`pie_slice_exact`]) when it falls within [`PIE_MARGIN_DEGREES`] of
@@ -596,6 +645,9 @@ impl Profile for Original {
             if y > 0.0 { 90.0 } else { 270.0 }
         } else {
             let q = y / x;
+            if let Some(slice) = original_pie_estimate(q, x > 0.0) {
+                return slice;
+            }
             let mut ang = (math::atan(q as f64) / ORIGINAL_PI_BEARING * 180.0) as f32;
             // Written as in the spec: NaN (not > 0) also adds 180.
             #[allow(clippy::neg_cmp_op_on_partial_ord)]
@@ -851,6 +903,63 @@ mod tests {
         // Declines only within the margin of a boundary (3/16 of the cases:
         // the hairs below 1e-3 rad) and at zero offsets (1/12): 0.27 n.
         assert!(declined * 10 < n * 3, "declined {declined} of {n}");
+    }
+
+    /// `original`'s estimate gives the formula's slice wherever it answers:
+    /// random rotated goals, goals within a hair of each boundary, the axes.
+    #[test]
+    fn the_original_pie_estimate_agrees_with_the_formula() {
+        let formula = |q: f32, xpos: bool| -> usize {
+            let mut ang = (math::atan(q as f64) / ORIGINAL_PI_BEARING * 180.0) as f32;
+            if !xpos {
+                ang += 180.0f32;
+            }
+            let wide = ang as f64 + 360.0;
+            for (i, &(lo, hi)) in [
+                (315.0f32, 405.0f32),
+                (45.0, 135.0),
+                (135.0, 225.0),
+                (225.0, 315.0),
+            ]
+            .iter()
+            .enumerate()
+            {
+                if (lo <= ang && ang < hi) || (lo as f64 <= wide && wide < hi as f64) {
+                    return i;
+                }
+            }
+            4
+        };
+        let mut rng = crate::rng::RunRng::new(23);
+        let (mut declined, n) = (0, 400_000);
+        for i in 0..n {
+            let xpos = i % 2 == 0;
+            let q = if i % 4 < 2 {
+                // A bearing near +-45 degrees (q near +-1) by a hair, in f32.
+                let hair = (rng.uniform() * 2.0 - 1.0) * [1e-2, 1e-4, 1e-6, 1e-7][rng.below(4)];
+                ((if rng.below(2) == 0 { 1.0 } else { -1.0 }) * (1.0 + hair)) as f32
+            } else {
+                let m = 10f64.powf(rng.uniform() * 8.0 - 4.0);
+                (if rng.below(2) == 0 { m } else { -m }) as f32
+            };
+            match original_pie_estimate(q, xpos) {
+                Some(s) => assert_eq!(s, formula(q, xpos), "q={q:e} xpos={xpos}"),
+                None => declined += 1,
+            }
+        }
+        for q in [0.0f32, -0.0, 1.0, -1.0, f32::MAX, f32::MIN_POSITIVE] {
+            for xpos in [true, false] {
+                if let Some(s) = original_pie_estimate(q, xpos) {
+                    assert_eq!(s, formula(q, xpos), "q={q:e}");
+                }
+            }
+        }
+        assert_eq!(original_pie_estimate(f32::NAN, true), None);
+        assert_eq!(original_pie_estimate(f32::INFINITY, true), None);
+        // Declines only within the margin: the near cases are half of all,
+        // and of them the hairs of 1e-6 and 1e-7 always, those of 1e-4 about
+        // a third of the time: about 0.29 n.
+        assert!(declined * 3 < n, "declined {declined} of {n}");
     }
 
     #[test]
