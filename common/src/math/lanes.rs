@@ -37,6 +37,9 @@
 //!   128-entry double-double table of sin(j*pi/64) and short polynomials;
 //!   absolute error below 2^-68.7, relative below 2^-63.5 for |x| <= pi/128.
 
+// On other architectures only the portable path exists: the kernels are unused there.
+#![cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+
 use std::sync::atomic::{AtomicU8, Ordering};
 
 use super::simd::Simd;
