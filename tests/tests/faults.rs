@@ -105,7 +105,7 @@ fn kill_inside_a_write(
 #[test]
 fn twenty_four_worker_kills_change_nothing() {
     let dir = TempDir::new("faults-workers");
-    let toml = experiment(&dir, "worker-kills", 300, 600);
+    let toml = experiment(&dir, "worker-kills", 300, 800);
     let reference = standalone_history(&dir, &toml, 2);
     let port = free_port();
     let db = dir.join("served.sqlite");
@@ -145,7 +145,7 @@ fn twenty_four_worker_kills_change_nothing() {
 #[test]
 fn six_master_kills_one_inside_a_checkpoint_change_nothing() {
     let dir = TempDir::new("faults-master");
-    let toml = experiment(&dir, "master-kills", 150, 150);
+    let toml = experiment(&dir, "master-kills", 150, 300);
     let reference = standalone_history(&dir, &toml, 2);
     let port = free_port();
     let db = dir.join("served.sqlite");
@@ -316,7 +316,7 @@ fn a_stalled_workers_stale_results_are_ignored_and_counted() {
 #[test]
 fn workers_joining_and_leaving_change_nothing() {
     let dir = TempDir::new("faults-churn");
-    let toml = experiment(&dir, "churn", 150, 150);
+    let toml = experiment(&dir, "churn", 150, 300);
     let reference = standalone_history(&dir, &toml, 1);
     let port = free_port();
     let db = dir.join("served.sqlite");
