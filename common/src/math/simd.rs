@@ -3,9 +3,12 @@
 //! The kernels in `super::lanes` are written once, generic over [`Simd`];
 //! each implementation maps an operation to one or two `std::arch`
 //! intrinsics. Written by hand because the compiler's auto-vectoriser left
-//! the double-double `exp` scalar (measured: `vaddsd`, not `vaddpd`), and
-//! the portable-SIMD crates either need nightly (`std::simd`) or choose
-//! their width at compile time rather than at run time.
+//! the double-double `exp` scalar (measured: `vaddsd`, not `vaddpd`) and
+//! `std::simd` needs nightly. `pulp` (runtime dispatch, AVX2 and AVX-512)
+//! is the crate to move to if this grows; it was not tried here, and the
+//! kernels need a few things beyond plain arithmetic that this trait names
+//! exactly: gathers by 64-bit index, integer operations on the f64 lanes'
+//! bits, per-lane rounding to f32 and back, and masks as bit sets.
 //!
 //! Safety: every intrinsic here needs its CPU feature. Values of these
 //! types are created only inside `#[target_feature]` functions (in
