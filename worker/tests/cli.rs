@@ -23,6 +23,29 @@ fn worker(args: &[&str]) -> Output {
         .expect("run worker")
 }
 
+/// Golden genomes of all four domains, with their domain and method.
+const GOLDEN_CASES: [(&str, &str, &str); 4] = [
+    ("team_patrol-MT2-h1gauss-o59.json", "team_patrol", "MT"),
+    ("two_rooms-2M-init-o7.json", "two_rooms", "2M"),
+    ("lone_patrol-MT3-init-o6.json", "lone_patrol", "MT"),
+    ("dual_task-1M-h1gauss-o22.json", "dual_task", "1M"),
+];
+
+/// `worker eval` arguments for a genome file, domain, method and profile.
+fn eval_args<'a>(g: &'a str, domain: &'a str, method: &'a str, profile: &'a str) -> [&'a str; 9] {
+    [
+        "eval",
+        "--genome",
+        g,
+        "--domain",
+        domain,
+        "--method",
+        method,
+        "--profile",
+        profile,
+    ]
+}
+
 fn stderr_line(o: &Output) -> String {
     let s = String::from_utf8_lossy(&o.stderr).to_string();
     assert_eq!(s.trim_end().lines().count(), 1, "one line of error: {s:?}");
@@ -86,24 +109,10 @@ fn eval_with_trajectory_records_every_step() {
 
 #[test]
 fn the_same_genome_gives_identical_bits_in_two_processes() {
-    for (file, domain, method) in [
-        ("team_patrol-MT2-h1gauss-o59.json", "team_patrol", "MT"),
-        ("two_rooms-2M-init-o7.json", "two_rooms", "2M"),
-        ("lone_patrol-MT3-init-o6.json", "lone_patrol", "MT"),
-    ] {
+    for (file, domain, method) in GOLDEN_CASES {
         for profile in ["corrected", "original"] {
             let g = golden(file);
-            let args = [
-                "eval",
-                "--genome",
-                &g,
-                "--domain",
-                domain,
-                "--method",
-                method,
-                "--profile",
-                profile,
-            ];
+            let args = eval_args(&g, domain, method, profile);
             let (a, b) = (worker(&args), worker(&args));
             assert!(a.status.success() && b.status.success());
             assert_eq!(a.stdout, b.stdout, "{file} {profile}");
@@ -222,25 +231,10 @@ fn every_lane_path_gives_the_same_bits() {
         assert!(o.status.success(), "{lanes} {args:?}");
         o.stdout
     };
-    for (file, domain, method) in [
-        ("team_patrol-MT2-h1gauss-o59.json", "team_patrol", "MT"),
-        ("two_rooms-2M-init-o7.json", "two_rooms", "2M"),
-        ("lone_patrol-MT3-init-o6.json", "lone_patrol", "MT"),
-        ("dual_task-1M-h1gauss-o22.json", "dual_task", "1M"),
-    ] {
+    for (file, domain, method) in GOLDEN_CASES {
         let g = golden(file);
         for profile in ["corrected", "original"] {
-            let args = [
-                "eval",
-                "--genome",
-                &g,
-                "--domain",
-                domain,
-                "--method",
-                method,
-                "--profile",
-                profile,
-            ];
+            let args = eval_args(&g, domain, method, profile);
             let widest = run("avx512", &args);
             for lanes in ["avx2", "portable"] {
                 assert_eq!(run(lanes, &args), widest, "{file} {profile} {lanes}");
