@@ -63,6 +63,19 @@ struct TrigMemo {
     fan: Option<([f64; MAX_RANGEFINDERS], usize, f64)>,
 }
 
+impl TrigMemo {
+    /// Stores the rays' far-end offsets `(cos * range, sin * range)` from
+    /// their `(sin, cos)`, for the heading with bits `key`.
+    #[inline(always)]
+    fn set_rays(&mut self, sin_cos: &[(f64, f64)], range: f64, key: u64) {
+        self.rays.n = sin_cos.len();
+        for (i, &(sin, cos)) in sin_cos.iter().enumerate() {
+            (self.rays.dx[i], self.rays.dy[i]) = (cos * range, sin * range);
+        }
+        self.ray_key = Some(key);
+    }
+}
+
 /// Step 1's rangefinders, shared by both robots: each ray from the body at
 /// `angles` off its heading reads the nearest wall of `grid` within `range`,
 /// scaled by [`range_input`] into `inputs[..angles.len()]`. With no wall in
@@ -159,11 +172,7 @@ impl Body {
             }
             let mut sc = [(0.0, 0.0); lanes::SINCOS_BATCH];
             lanes::sin_cos_detected(&x, n, &mut sc);
-            self.memo.rays.n = n;
-            for (i, &(sin, cos)) in sc[..n].iter().enumerate() {
-                (self.memo.rays.dx[i], self.memo.rays.dy[i]) = (cos * range, sin * range);
-            }
-            self.memo.ray_key = Some(key);
+            self.memo.set_rays(&sc[..n], range, key);
         }
         &self.memo.rays
     }
@@ -194,11 +203,7 @@ impl Body {
             self.memo.move_cs = (cos, sin);
             self.memo.move_key = Some(key);
             if let Some((_, k, range)) = fan {
-                self.memo.rays.n = k;
-                for (i, &(sin, cos)) in sc[1..=k].iter().enumerate() {
-                    (self.memo.rays.dx[i], self.memo.rays.dy[i]) = (cos * range, sin * range);
-                }
-                self.memo.ray_key = Some(next.to_bits());
+                self.memo.set_rays(&sc[1..=k], range, next.to_bits());
             }
         }
         self.memo.move_cs

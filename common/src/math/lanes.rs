@@ -480,16 +480,14 @@ impl Path {
         out
     }
 
-    /// Every path this CPU can run, widest first (for tests and benches).
+    /// Every path this CPU can run for the transcendentals, widest first
+    /// (for tests and benches): the arithmetic paths, or only portable
+    /// without CORE-MATH.
     pub fn available() -> Vec<Path> {
-        let mut out = Vec::new();
         match Path::detect() {
-            Path::Avx512 => out.extend([Path::Avx512, Path::Avx2]),
-            Path::Avx2 => out.push(Path::Avx2),
-            Path::Portable => {}
+            Path::Portable => vec![Path::Portable],
+            _ => Path::available_arithmetic(),
         }
-        out.push(Path::Portable);
-        out
     }
 }
 
