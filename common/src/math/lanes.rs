@@ -496,8 +496,7 @@ pub const SINCOS_BATCH: usize = 8;
 
 /// `(sin x, cos x)` of the first `n` of `x` (n <= 8) into `out`, bit for
 /// bit [`super::sin_cos`], on `path`. Lanes past `n` are computed and
-/// dropped: fill them with a copy of a real argument, not 0 (0 takes the
-/// kernel's scalar fallback).
+/// dropped (any value; only the first `n` ever take the scalar fallback).
 ///
 /// # Panics
 /// If `path` is one this CPU does not have (see [`Path::available`]), or
