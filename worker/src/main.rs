@@ -95,6 +95,7 @@ fn main() -> ExitCode {
 }
 
 fn run(cli: Cli) -> anyhow::Result<()> {
+    common::math::lanes::check_path_env().map_err(anyhow::Error::msg)?;
     match cli.command {
         Command::Eval {
             genome,

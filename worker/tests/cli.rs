@@ -265,6 +265,14 @@ fn every_lane_path_gives_the_same_bits() {
     if widest_path != "portable" {
         assert_eq!(bench("avx2"), "avx2");
     }
+    // A typo in the cap is an error, not silently the widest path.
+    let o = Command::new(WORKER)
+        .args(["fingerprint"])
+        .env("MBH_LANES", "avx-512")
+        .output()
+        .expect("run worker");
+    assert!(!o.status.success());
+    assert!(stderr_line(&o).contains("MBH_LANES must be avx512, avx2 or portable"));
     let widest = run("avx512", &["fingerprint"]);
     for lanes in ["avx2", "portable"] {
         assert_eq!(run(lanes, &["fingerprint"]), widest, "fingerprint {lanes}");

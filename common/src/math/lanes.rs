@@ -399,8 +399,22 @@ static DETECTED: AtomicU8 = AtomicU8::new(0);
 
 /// Environment variable that caps the lane path (`avx512`, `avx2` or
 /// `portable`), to compare paths side by side; results are the same bits
-/// on every path, so only speed changes. Read once per process.
+/// on every path, so only speed changes. Read once per process; the
+/// binaries refuse any other value at start-up ([`check_path_env`]).
 pub const PATH_ENV: &str = "MBH_LANES";
+
+/// Checks [`PATH_ENV`] for the binaries to call at start-up: unset, or
+/// `avx512`, `avx2` or `portable` (a typo would otherwise be ignored).
+pub fn check_path_env() -> Result<(), String> {
+    match std::env::var(PATH_ENV) {
+        Err(std::env::VarError::NotPresent) => Ok(()),
+        Ok(v) if ["avx512", "avx2", "portable"].contains(&v.as_str()) => Ok(()),
+        Ok(v) => Err(format!(
+            "{PATH_ENV} must be avx512, avx2 or portable, not {v:?}"
+        )),
+        Err(e) => Err(format!("{PATH_ENV}: {e}")),
+    }
+}
 
 impl Path {
     /// The widest path for the lane *transcendentals* (CORE-MATH's bits):
