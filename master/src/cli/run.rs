@@ -1,6 +1,8 @@
 //! `master run`: the standalone mode with progress bars, a summary table, `summary.json` and the report.
 
 use std::io::IsTerminal;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
 use anyhow::Context;
@@ -130,10 +132,34 @@ async fn follow(
         ProgressDrawTarget::hidden()
     });
     let style = ProgressStyle::with_template(
-        "{prefix:<28} [{bar:24}] {pos:>5}/{len:<5} {msg} {per_sec:>10} ETA {eta:>4}",
+        "{prefix:<28} [{bar:24}] {pos:>5}/{len:<5} {msg} {rate:>10} ETA {eta:>4}",
     )
     .context("progress template")?
+    .with_key(
+        "rate",
+        |s: &indicatif::ProgressState, w: &mut dyn std::fmt::Write| {
+            let _ = w.write_str(&rate(s.per_sec(), "gen/s"));
+        },
+    )
     .progress_chars("=> ");
+    // The whole experiment: generations of every run, and evaluations/s
+    // since the start (generation 0's evaluations are not in the summaries
+    // the watchers see, so the rate counts generations 1 onwards).
+    let progress = Progress {
+        started: Instant::now(),
+        evaluations: Arc::new(AtomicU64::new(0)),
+    };
+    let total = bars.add(ProgressBar::new(
+        runs.iter().map(|r| u64::from(r.generations)).sum(),
+    ));
+    total.set_style(
+        ProgressStyle::with_template(
+            "{prefix:<28} [{bar:24}] {pos:>5}/{len:<5} {msg} ETA {eta:>4}",
+        )
+        .context("progress template")?
+        .progress_chars("=> "),
+    );
+    total.set_prefix(format!("experiment, {} runs", runs.len()));
     let mut watchers = Vec::new();
     for r in runs {
         let (d, m) = names(r);
@@ -142,15 +168,80 @@ async fn follow(
         bar.set_style(style.clone());
         bar.set_prefix(label.clone());
         let (mut c, spec) = (client.clone(), *r);
+        let (total, progress) = (total.clone(), progress.clone());
         watchers.push(tokio::spawn(async move {
-            watch_one(&mut c, &spec, stop_at, &bar, tty, &label).await
+            let view = View {
+                bar: &bar,
+                total: &total,
+                progress: &progress,
+                tty,
+                label: &label,
+            };
+            watch_one(&mut c, &spec, stop_at, &view).await
         }));
     }
     let mut summaries = Vec::new();
     for w in watchers {
         summaries.push(w.await??);
     }
+    total.finish();
     Ok(summaries)
+}
+
+/// The experiment-wide counters the watchers share.
+#[derive(Debug, Clone)]
+struct Progress {
+    started: Instant,
+    evaluations: Arc<AtomicU64>,
+}
+
+impl Progress {
+    /// Counts a generation's evaluations; returns the experiment's
+    /// evaluations/s so far, formatted.
+    fn add(&self, evaluations: u64) -> String {
+        let n = self.evaluations.fetch_add(evaluations, Ordering::Relaxed) + evaluations;
+        rate(n as f64 / self.started.elapsed().as_secs_f64(), "eval/s")
+    }
+}
+
+/// Where one watcher shows its run.
+struct View<'a> {
+    bar: &'a ProgressBar,
+    total: &'a ProgressBar,
+    progress: &'a Progress,
+    tty: bool,
+    label: &'a str,
+}
+
+/// A rate for people: three significant digits at most, thousands
+/// separated (`0.25 gen/s`, `1.4 gen/s`, `12 gen/s`, `43,316 eval/s`);
+/// `-` before there is one.
+fn rate(per_sec: f64, unit: &str) -> String {
+    if !per_sec.is_finite() || per_sec <= 0.0 {
+        return format!("- {unit}");
+    }
+    let digits = if per_sec < 1.0 {
+        2
+    } else if per_sec < 10.0 {
+        1
+    } else {
+        0
+    };
+    let text = format!("{per_sec:.digits$}");
+    let (int, frac) = text
+        .split_once('.')
+        .map_or((text.as_str(), None), |(i, f)| (i, Some(f)));
+    let mut grouped = String::new();
+    for (k, c) in int.chars().enumerate() {
+        if k > 0 && (int.len() - k) % 3 == 0 {
+            grouped.push(',');
+        }
+        grouped.push(c);
+    }
+    match frac {
+        Some(f) => format!("{grouped}.{f} {unit}"),
+        None => format!("{grouped} {unit}"),
+    }
 }
 
 /// Follows one run to its end and summarises it.
@@ -158,10 +249,9 @@ async fn watch_one(
     c: &mut ControlClient,
     r: &v1::RunSpec,
     stop_at: Option<f64>,
-    bar: &ProgressBar,
-    tty: bool,
-    label: &str,
+    view: &View<'_>,
 ) -> anyhow::Result<RunSummary> {
+    let (bar, tty, label) = (view.bar, view.tty, view.label);
     let (id, total) = (r.run_id, r.generations);
     let mut stream = client::watch_run(c, id, 1).await?;
     let mut solved = None;
@@ -173,9 +263,12 @@ async fn watch_one(
         }
         bar.set_position(g.generation as u64);
         bar.set_message(format!("best {:.4}", g.best_fitness));
+        let experiment_rate = view.progress.add(g.evaluations);
+        view.total.inc(1);
+        view.total.set_message(experiment_rate.clone());
         if !tty && (g.generation % every == 0 || g.state == v1::RunState::Done as i32) {
             eprintln!(
-                "{label}: generation {}/{total}, champion {:.6}, best {:.6}, species {}",
+                "{label}: generation {}/{total}, champion {:.6}, best {:.6}, species {}, experiment {experiment_rate}",
                 g.generation, g.champion_fitness, g.best_fitness, g.species
             );
         }
@@ -231,4 +324,21 @@ fn print_summaries(summaries: &[RunSummary]) -> std::io::Result<()> {
         )?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::rate;
+
+    #[test]
+    fn rates_read_as_people_write_them() {
+        assert_eq!(rate(1.4392383477, "gen/s"), "1.4 gen/s");
+        assert_eq!(rate(0.254, "gen/s"), "0.25 gen/s");
+        assert_eq!(rate(12.49, "gen/s"), "12 gen/s");
+        assert_eq!(rate(43316.2, "eval/s"), "43,316 eval/s");
+        assert_eq!(rate(1234567.0, "eval/s"), "1,234,567 eval/s");
+        assert_eq!(rate(999.6, "eval/s"), "1,000 eval/s");
+        assert_eq!(rate(0.0, "gen/s"), "- gen/s");
+        assert_eq!(rate(f64::NAN, "gen/s"), "- gen/s");
+    }
 }
