@@ -156,9 +156,18 @@ impl std::str::FromStr for RunState {
     }
 }
 
+/// One species' size after a generation's statistics pass.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct SpeciesSize {
+    /// The species' id (unique within its run, never reused).
+    pub id: u64,
+    /// Its members.
+    pub size: u32,
+}
+
 /// One generation's statistics: the row the store keeps, the summary the
 /// wire sends, the point the report plots. One type for all of them.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct GenerationStats {
     /// Generation number, from 1.
     pub generation: u32,
@@ -176,6 +185,13 @@ pub struct GenerationStats {
     pub champion_brains_used: u32,
     /// Evaluations done for this generation (elites' cached results excluded).
     pub evaluations: u64,
+    /// The champion CPPN's neurons (bias, inputs, outputs and hidden).
+    pub champion_neurons: u32,
+    /// The champion CPPN's links.
+    pub champion_links: u32,
+    /// Every species' size, in ascending id; they sum to the population.
+    /// Empty for generations stored before schema version 3 recorded them.
+    pub species_sizes: Vec<SpeciesSize>,
 }
 
 /// What one generation produced: its statistics, plus the champion.
@@ -312,6 +328,17 @@ impl Run {
                     champion_modules: champion.genome.modules() as u32,
                     champion_brains_used: result.brains_used() as u32,
                     evaluations: evaluations as u64,
+                    champion_neurons: champion.genome.neurons().len() as u32,
+                    champion_links: champion.genome.links().len() as u32,
+                    species_sizes: self
+                        .population
+                        .species
+                        .iter()
+                        .map(|s| SpeciesSize {
+                            id: s.id,
+                            size: s.members.len() as u32,
+                        })
+                        .collect(),
                 },
                 champion_id: champion.id,
                 champion: champion.genome.clone(),

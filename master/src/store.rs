@@ -18,10 +18,10 @@ use std::sync::Mutex;
 use rusqlite::{Connection, OptionalExtension, params};
 
 use crate::experiment::RunPlan;
-use crate::run::{GenerationRecord, GenerationStats, RunState};
+use crate::run::{GenerationRecord, GenerationStats, RunState, SpeciesSize};
 
 /// The schema version this build writes: 2 added the results log.
-pub const SCHEMA_VERSION: i64 = 2;
+pub const SCHEMA_VERSION: i64 = 3;
 
 /// What went wrong with the database.
 #[derive(Debug, thiserror::Error)]
@@ -166,7 +166,7 @@ impl GenerationWrite {
     /// Serialises a generation record.
     pub fn of(record: &GenerationRecord) -> GenerationWrite {
         GenerationWrite {
-            stats: record.stats,
+            stats: record.stats.clone(),
             champion_id: record.champion_id,
             champion_json: record.champion.to_json(),
             brain_steps_json: serde_json::to_string(&record.champion_result.brain_steps)
@@ -223,6 +223,15 @@ const RESULTS_TABLE: &str = "
 CREATE TABLE results (
     run_id INTEGER NOT NULL REFERENCES runs(id), step INTEGER NOT NULL, data BLOB NOT NULL,
     PRIMARY KEY (run_id, step)) WITHOUT ROWID;
+";
+
+/// Schema version 3: the champion CPPN's size and the species' sizes per
+/// generation (`species_sizes` is JSON `[[id, size], ...]`, empty text for
+/// rows stored before version 3).
+const GENERATION_DETAIL: &str = "
+ALTER TABLE generations ADD COLUMN champion_neurons INTEGER NOT NULL DEFAULT 0;
+ALTER TABLE generations ADD COLUMN champion_links INTEGER NOT NULL DEFAULT 0;
+ALTER TABLE generations ADD COLUMN species_sizes TEXT NOT NULL DEFAULT '';
 ";
 
 fn now_ms() -> i64 {
@@ -307,6 +316,7 @@ impl Store {
         if tables == 0 {
             conn.execute_batch(SCHEMA).map_err(self.err())?;
             conn.execute_batch(RESULTS_TABLE).map_err(self.err())?;
+            conn.execute_batch(GENERATION_DETAIL).map_err(self.err())?;
             conn.execute(
                 "INSERT INTO meta (key, value) VALUES ('schema_version', ?1)",
                 [SCHEMA_VERSION.to_string()],
@@ -348,6 +358,21 @@ impl Store {
             tx.execute(
                 "UPDATE meta SET value = '2' WHERE key = 'schema_version'",
                 [],
+            )
+            .map_err(self.err())?;
+            tx.commit().map_err(self.err())?;
+        }
+        if found < 3 {
+            // The champion's size is in its stored genome JSON; the species'
+            // sizes were not stored, so older rows keep none.
+            let tx = conn.transaction().map_err(self.err())?;
+            tx.execute_batch(GENERATION_DETAIL).map_err(self.err())?;
+            tx.execute_batch(
+                "UPDATE generations SET
+                    champion_neurons = coalesce(json_array_length(champion_genome, '$.neurons'), 0),
+                    champion_links = coalesce(json_array_length(champion_genome, '$.links'), 0)
+                 WHERE json_valid(champion_genome);
+                 UPDATE meta SET value = '3' WHERE key = 'schema_version';",
             )
             .map_err(self.err())?;
             tx.commit().map_err(self.err())?;
@@ -416,8 +441,9 @@ impl Store {
                 let r = &g.stats;
                 tx.prepare_cached(
                     "INSERT OR REPLACE INTO generations (run_id, generation, champion_fitness, best_fitness, mean_fitness,
-                        species, champion_modules, champion_brains_used, evaluations, champion_id, champion_genome, champion_brain_steps)
-                     VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12)",
+                        species, champion_modules, champion_brains_used, evaluations, champion_id, champion_genome, champion_brain_steps,
+                        champion_neurons, champion_links, species_sizes)
+                     VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15)",
                 )
                 .and_then(|mut st| {
                     st.execute(params![
@@ -433,6 +459,9 @@ impl Store {
                         g.champion_id as i64,
                         g.champion_json,
                         g.brain_steps_json,
+                        r.champion_neurons,
+                        r.champion_links,
+                        species_sizes_text(&r.species_sizes),
                     ])
                 })
                 .map_err(self.err())?;
@@ -450,7 +479,7 @@ impl Store {
                     .map_err(self.err())?;
                 }
             }
-            let generation = w.generation.as_ref().map(|g| g.stats);
+            let generation = w.generation.as_ref().map(|g| &g.stats);
             tx.prepare_cached(
                 "UPDATE runs SET generation = coalesce(?2, generation), best_fitness = coalesce(?3, best_fitness),
                     evaluations = ?4, state = ?5 WHERE id = ?1",
@@ -778,9 +807,32 @@ fn put_snapshot(
 }
 
 const GENERATION_COLUMNS: &str = "SELECT generation, champion_fitness, best_fitness, mean_fitness,
-    species, champion_modules, champion_brains_used, evaluations FROM generations";
+    species, champion_modules, champion_brains_used, evaluations, champion_neurons, champion_links,
+    species_sizes FROM generations";
+
+/// The stored form of a generation's species sizes: JSON `[[id, size], ...]`.
+fn species_sizes_text(sizes: &[SpeciesSize]) -> String {
+    let pairs: Vec<(u64, u32)> = sizes.iter().map(|s| (s.id, s.size)).collect();
+    serde_json::to_string(&pairs).unwrap_or_default()
+}
 
 fn generation_row(r: &rusqlite::Row<'_>) -> rusqlite::Result<GenerationStats> {
+    let sizes: String = r.get(10)?;
+    let species_sizes = if sizes.is_empty() {
+        Vec::new()
+    } else {
+        serde_json::from_str::<Vec<(u64, u32)>>(&sizes)
+            .map_err(|e| {
+                rusqlite::Error::FromSqlConversionFailure(
+                    10,
+                    rusqlite::types::Type::Text,
+                    Box::new(e),
+                )
+            })?
+            .into_iter()
+            .map(|(id, size)| SpeciesSize { id, size })
+            .collect()
+    };
     Ok(GenerationStats {
         generation: r.get(0)?,
         champion_fitness: r.get(1)?,
@@ -790,5 +842,8 @@ fn generation_row(r: &rusqlite::Row<'_>) -> rusqlite::Result<GenerationStats> {
         champion_modules: r.get(5)?,
         champion_brains_used: r.get(6)?,
         evaluations: r.get::<_, i64>(7)? as u64,
+        champion_neurons: r.get(8)?,
+        champion_links: r.get(9)?,
+        species_sizes,
     })
 }

@@ -8,7 +8,7 @@
 use proto::{BadEnum, v1};
 
 use crate::experiment::RunPlan;
-use crate::run::{GenerationStats, RunState};
+use crate::run::{GenerationStats, RunState, SpeciesSize};
 use crate::scheduler::WorkerEntry;
 use crate::store::RunRow;
 
@@ -53,6 +53,16 @@ pub fn summary_to_wire(run_id: u64, g: &GenerationStats, state: RunState) -> v1:
         champion_brains_used: g.champion_brains_used,
         evaluations: g.evaluations,
         state: v1::RunState::from(state) as i32,
+        champion_neurons: g.champion_neurons,
+        champion_links: g.champion_links,
+        species_sizes: g
+            .species_sizes
+            .iter()
+            .map(|s| v1::SpeciesSize {
+                id: s.id,
+                size: s.size,
+            })
+            .collect(),
     }
 }
 
@@ -67,6 +77,16 @@ pub fn stats_from_wire(g: &v1::GenerationSummary) -> GenerationStats {
         champion_modules: g.champion_modules,
         champion_brains_used: g.champion_brains_used,
         evaluations: g.evaluations,
+        champion_neurons: g.champion_neurons,
+        champion_links: g.champion_links,
+        species_sizes: g
+            .species_sizes
+            .iter()
+            .map(|s| SpeciesSize {
+                id: s.id,
+                size: s.size,
+            })
+            .collect(),
     }
 }
 
@@ -173,6 +193,12 @@ mod tests {
             champion_modules: 3,
             champion_brains_used: 2,
             evaluations: 290,
+            champion_neurons: 14,
+            champion_links: 31,
+            species_sizes: vec![
+                SpeciesSize { id: 3, size: 200 },
+                SpeciesSize { id: 11, size: 100 },
+            ],
         };
         let w = summary_to_wire(4, &g, RunState::Paused);
         assert_eq!((w.run_id, w.state), (4, v1::RunState::Paused as i32));
