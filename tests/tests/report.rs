@@ -154,10 +154,17 @@ fn the_smoke_experiment_ends_in_a_report_that_every_source_agrees_on() {
     let flat = svg.split_whitespace().collect::<Vec<_>>().join(" ");
     for m in ["1M", "MT", "2M", "MMD"] {
         assert!(
-            flat.contains(&format!("> {m} </text>")),
+            flat.contains(&format!("> {m} (n=2) </text>")),
             "{m} missing from the legend"
         );
     }
+    // Two runs per method: a 95% band would be 12.7 standard errors wide,
+    // so the figure draws the means alone and says so.
+    assert!(!svg.contains("<polygon"), "no band with 2 runs");
+    assert!(flat.contains("means only (band needs 3+ runs)"), "{flat}");
+    // Every figure of the page opens in a browser without a message.
+    let (_, console) = browse(&rep.join("report.html"), None);
+    assert!(console.is_empty(), "{console:?}");
 
     // The exported history, and the curves recomputed from it here.
     let export = dir.join("history.csv");
@@ -216,6 +223,63 @@ fn the_smoke_experiment_ends_in_a_report_that_every_source_agrees_on() {
         );
         assert!(f(r, "brains_used_5pct") <= f(r, "brains_used"));
         assert!(f(r, "brains_used") <= f(r, "modules"));
+    }
+    // Species: replicate 0 of each method, every generation, each summing
+    // to the population; one stacked band per species in the figure.
+    let species = csv(&read(&rep.join("species.csv")));
+    let mut sums: BTreeMap<(String, u32), u32> = BTreeMap::new();
+    let mut ids = std::collections::BTreeSet::new();
+    for r in &species {
+        assert_eq!(r["replicate"], "0");
+        *sums
+            .entry((r["run"].clone(), r["generation"].parse().unwrap()))
+            .or_default() += r["size"].parse::<u32>().unwrap();
+        ids.insert((r["run"].clone(), r["species_id"].clone()));
+    }
+    for (run, h) in &runs {
+        if h[0]["replicate"] != "0" {
+            continue;
+        }
+        for g in h {
+            let key = (run.clone(), g["generation"].parse().unwrap());
+            assert_eq!(sums.get(&key), Some(&300), "run {run} generation {}", key.1);
+        }
+        let species_count: usize = sums.keys().filter(|(r, _)| r == run).count();
+        assert_eq!(species_count, h.len(), "run {run}: every generation");
+    }
+    for (run, g) in sums.keys() {
+        let count = species
+            .iter()
+            .filter(|r| &r["run"] == run && r["generation"] == g.to_string())
+            .count();
+        let stored = f(runs[run][(*g - 1) as usize], "species") as usize;
+        assert_eq!(count, stored, "run {run} generation {g}: the species count");
+    }
+    let species_svg = read(&rep.join("species_dual_task.svg"));
+    assert_eq!(
+        species_svg.matches("<polygon").count(),
+        ids.len(),
+        "one band per species (no count band with 2 runs)"
+    );
+    // Complexity: the mean of the exported champion sizes.
+    for c in csv(&read(&rep.join("complexity.csv"))) {
+        let g: usize = c["generation"].parse().unwrap();
+        let of = |k: &str| -> f64 {
+            let v: Vec<f64> = runs
+                .values()
+                .filter(|r| r[0]["method"] == c["method"])
+                .map(|r| f(r[(g - 1).min(r.len() - 1)], k))
+                .collect();
+            v.iter().sum::<f64>() / v.len() as f64
+        };
+        assert_eq!(f(&c, "cppn_neurons"), of("champion_neurons"), "{c:?}");
+        assert_eq!(f(&c, "cppn_links"), of("champion_links"), "{c:?}");
+        assert_eq!(f(&c, "modules"), of("champion_modules"), "{c:?}");
+        assert_eq!(f(&c, "species"), of("species"), "{c:?}");
+        assert!(
+            f(&c, "cppn_neurons") >= 7.0,
+            "bias, 4 inputs, W and B at least"
+        );
     }
     let tests = csv(&read(&rep.join("tests.csv")));
     assert_eq!(tests.len(), 1 + 6, "Kruskal-Wallis and the 6 pairs");

@@ -12,8 +12,12 @@ use super::args::{ExportArgs, ReplayArgs, ReportArgs};
 pub(super) async fn report(a: ReportArgs) -> anyhow::Result<()> {
     let data = a.source.source()?.experiment(a.experiment).await?;
     let out = a.out;
+    let options = master::report::ReportOptions {
+        species_replicate: a.species_replicate,
+    };
     let files =
-        tokio::task::spawn_blocking(move || master::report::write_report(&data, &out)).await??;
+        tokio::task::spawn_blocking(move || master::report::write_report(&data, &out, &options))
+            .await??;
     for d in &files.domains {
         let kw = d.kruskal_wallis.map_or("-".into(), |k| {
             format!("Kruskal-Wallis H = {:.3}, p = {:.3e}", k.h, k.p)

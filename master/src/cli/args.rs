@@ -243,6 +243,9 @@ pub(crate) struct ReportArgs {
     /// Output directory (created if missing).
     #[arg(long)]
     pub(crate) out: PathBuf,
+    /// The replicate whose species the species figure stacks, per method.
+    #[arg(long, default_value_t = 0)]
+    pub(crate) species_replicate: u32,
 }
 
 /// Export an experiment's full history: every generation of every run.

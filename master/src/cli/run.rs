@@ -108,7 +108,11 @@ pub(super) async fn run(a: RunArgs, log: LogFormat) -> anyhow::Result<()> {
     let files = tokio::task::spawn_blocking(move || -> anyhow::Result<_> {
         let store = Store::open_existing(&db)?;
         let data = ExperimentData::from_store(&store, id)?;
-        Ok(master::report::write_report(&data, &dir)?)
+        Ok(master::report::write_report(
+            &data,
+            &dir,
+            &master::report::ReportOptions::default(),
+        )?)
     })
     .await??;
     outln!(

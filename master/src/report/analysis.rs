@@ -9,7 +9,7 @@ use statrs::distribution::{ContinuousCDF, StudentsT};
 
 use super::data::{ExperimentData, RunData};
 use super::stats::{self, KruskalWallis};
-use crate::run::RunState;
+use crate::run::{GenerationStats, RunState, SpeciesSize};
 
 /// The dual task's maximum fitness; the paper compares the generations
 /// needed to reach it (`docs/spec/evolution.md` section 6).
@@ -23,6 +23,22 @@ pub const WEAK: f64 = 0.05;
 /// A brain counts as "used" in the stricter analysis when it acted in at
 /// least this share of the champion's robot-steps (issue 5).
 pub const USE_SHARE: f64 = 0.05;
+/// Fewest runs for which a figure draws a confidence band: with two runs
+/// the 95% Student-t factor is 12.7 and the band says nothing, so below
+/// three runs the figures draw the mean alone and say so.
+pub const MIN_BAND_RUNS: usize = 3;
+
+/// The range a domain's fitness lives in: every fitness is at least the
+/// evaluation's floor 1e-7 (`docs/spec/domains.md` section 1); the dual
+/// task and two rooms score at most 1 (sections 3a, 3b); the patrol
+/// domains have no fixed maximum (section 2: practical maxima about 65
+/// and 6000).
+pub fn fitness_range(domain: Domain) -> (f64, Option<f64>) {
+    match domain {
+        Domain::DualTask | Domain::TwoRooms => (0.0, Some(1.0)),
+        Domain::TeamPatrol | Domain::LonePatrol => (0.0, None),
+    }
+}
 
 /// One method's curve in one domain.
 #[derive(Debug, Clone, Serialize)]
@@ -163,6 +179,20 @@ pub struct Pair {
     pub exact: bool,
 }
 
+/// The species of one run over its generations (the species figure).
+#[derive(Debug, Clone, Serialize)]
+pub struct SpeciesRun {
+    /// Run id.
+    pub run: u64,
+    /// Method.
+    pub method: Method,
+    /// Replicate.
+    pub replicate: u32,
+    /// Per stored generation that recorded them: the generation and its
+    /// species' sizes in ascending id.
+    pub generations: Vec<(u32, Vec<SpeciesSize>)>,
+}
+
 /// Everything shown about one domain.
 #[derive(Debug, Clone, Serialize)]
 pub struct DomainAnalysis {
@@ -170,8 +200,20 @@ pub struct DomainAnalysis {
     pub domain: Domain,
     /// What is compared.
     pub measure: Measure,
-    /// Curves, in method order.
+    /// Champion fitness curves, in method order.
     pub curves: Vec<Curve>,
+    /// Species count curves, in method order.
+    pub species: Vec<Curve>,
+    /// The champion CPPN's neurons, in method order.
+    pub neurons: Vec<Curve>,
+    /// The champion CPPN's links, in method order.
+    pub links: Vec<Curve>,
+    /// The champion's modules, in method order.
+    pub modules: Vec<Curve>,
+    /// Per method, the species sizes of its run of the chosen replicate
+    /// (the report's `--species-replicate`, 0 by default), if it has one.
+    #[serde(skip)]
+    pub species_runs: Vec<SpeciesRun>,
     /// Methods ordered worst to best by mean measure.
     pub order: Vec<Method>,
     /// Per method, in `order`.
@@ -186,11 +228,12 @@ pub struct DomainAnalysis {
     pub comparisons: usize,
 }
 
-/// Analyses every domain of an experiment.
-pub fn analyse(data: &ExperimentData) -> Vec<DomainAnalysis> {
+/// Analyses every domain of an experiment; the species figure shows each
+/// method's run of replicate `species_replicate`.
+pub fn analyse(data: &ExperimentData, species_replicate: u32) -> Vec<DomainAnalysis> {
     data.domains()
         .into_iter()
-        .map(|d| analyse_domain(data, d))
+        .map(|d| analyse_domain(data, d, species_replicate))
         .collect()
 }
 
@@ -224,43 +267,36 @@ pub fn mean_band(v: &[f64]) -> (f64, f64, f64) {
     (m, m - h, m + h)
 }
 
-/// A run's champion fitness at a generation: stored, or, for a finished
-/// run (stopped early by the stop fitness), its final value.
-fn value_at(run: &RunData, g: u32) -> Option<f64> {
+/// A run's value at a generation: stored, or, for a finished run (stopped
+/// early by the stop fitness), its final value.
+fn value_at(run: &RunData, g: u32, value: impl Fn(&GenerationStats) -> f64) -> Option<f64> {
     let i = g.checked_sub(1)? as usize;
     match run.history.get(i) {
-        Some(p) => Some(p.champion_fitness),
-        None if run.state == RunState::Done => run.history.last().map(|p| p.champion_fitness),
+        Some(p) => Some(value(p)),
+        None if run.state == RunState::Done => run.history.last().map(value),
         None => None,
     }
 }
 
-fn analyse_domain(data: &ExperimentData, domain: Domain) -> DomainAnalysis {
-    let measure = Measure::of(domain);
-    let runs: Vec<&RunData> = data
-        .runs
-        .iter()
-        .filter(|r| r.domain == domain && !r.history.is_empty())
-        .collect();
-    let methods: Vec<Method> = Method::ALL
-        .iter()
-        .copied()
-        .filter(|m| runs.iter().any(|r| r.method == *m))
-        .collect();
+/// One curve per method of `value` over the generations every run of the
+/// method has reached (an unfinished run dropping out would bias the mean).
+fn curves_of(
+    runs: &[&RunData],
+    methods: &[Method],
+    value: impl Fn(&GenerationStats) -> f64 + Copy,
+) -> Vec<Curve> {
     let last = runs
         .iter()
         .map(|r| r.history.len() as u32)
         .max()
         .unwrap_or(0);
-    let curves = methods
+    methods
         .iter()
         .map(|&m| {
             let mine: Vec<&&RunData> = runs.iter().filter(|r| r.method == m).collect();
             let points = (1..=last)
                 .filter_map(|g| {
-                    let v: Vec<f64> = mine.iter().filter_map(|r| value_at(r, g)).collect();
-                    // Only generations every run of the method has reached: an
-                    // unfinished run dropping out would bias the mean.
+                    let v: Vec<f64> = mine.iter().filter_map(|r| value_at(r, g, value)).collect();
                     (v.len() == mine.len()).then(|| {
                         let (mean, low, high) = mean_band(&v);
                         CurvePoint {
@@ -274,6 +310,44 @@ fn analyse_domain(data: &ExperimentData, domain: Domain) -> DomainAnalysis {
                 })
                 .collect();
             Curve { method: m, points }
+        })
+        .collect()
+}
+
+fn analyse_domain(data: &ExperimentData, domain: Domain, species_replicate: u32) -> DomainAnalysis {
+    let measure = Measure::of(domain);
+    let runs: Vec<&RunData> = data
+        .runs
+        .iter()
+        .filter(|r| r.domain == domain && !r.history.is_empty())
+        .collect();
+    let methods: Vec<Method> = Method::ALL
+        .iter()
+        .copied()
+        .filter(|m| runs.iter().any(|r| r.method == *m))
+        .collect();
+    let curves = curves_of(&runs, &methods, |g| g.champion_fitness);
+    let species = curves_of(&runs, &methods, |g| f64::from(g.species));
+    let neurons = curves_of(&runs, &methods, |g| f64::from(g.champion_neurons));
+    let links = curves_of(&runs, &methods, |g| f64::from(g.champion_links));
+    let modules = curves_of(&runs, &methods, |g| f64::from(g.champion_modules));
+    let species_runs = methods
+        .iter()
+        .filter_map(|&m| {
+            let r = runs
+                .iter()
+                .find(|r| r.method == m && r.replicate == species_replicate)?;
+            Some(SpeciesRun {
+                run: r.id,
+                method: m,
+                replicate: r.replicate,
+                generations: r
+                    .history
+                    .iter()
+                    .filter(|g| !g.species_sizes.is_empty())
+                    .map(|g| (g.generation, g.species_sizes.clone()))
+                    .collect(),
+            })
         })
         .collect();
     let finals: Vec<RunFinal> = runs
@@ -366,6 +440,11 @@ fn analyse_domain(data: &ExperimentData, domain: Domain) -> DomainAnalysis {
         domain,
         measure,
         curves,
+        species,
+        neurons,
+        links,
+        modules,
+        species_runs,
         order,
         methods: summaries,
         runs: finals,

@@ -3,7 +3,8 @@
 
 use std::fmt::Write;
 
-use super::analysis::{DomainAnalysis, Measure, STRONG, WEAK};
+use super::DomainFigures;
+use super::analysis::{DomainAnalysis, MIN_BAND_RUNS, Measure, STRONG, WEAK};
 use super::data::ExperimentData;
 use crate::run::RunState;
 
@@ -49,10 +50,14 @@ const STYLE: &str = "body{font-family:sans-serif;max-width:1000px;margin:2em aut
 table{border-collapse:collapse;margin:0.8em 0}td,th{border:1px solid #bbb;padding:3px 7px;text-align:right}
 th{background:#eee}td.l,th.l{text-align:left}.strong{font-weight:bold}.weak{font-style:italic}
 pre{background:#f6f6f6;padding:0.6em;overflow:auto}.key{display:inline-block;width:0.9em;height:0.9em;margin-right:4px}
-h2{border-bottom:1px solid #ccc;margin-top:2em}";
+h2{border-bottom:1px solid #ccc;margin-top:2em}figure{margin:1em 0}figure svg{max-width:100%;height:auto}";
 
-/// Renders the page. `svgs` holds each domain's figure, in `domains` order.
-pub fn page(data: &ExperimentData, domains: &[DomainAnalysis], svgs: &[String]) -> String {
+/// Renders the page. `figures` holds each domain's figures, in `domains` order.
+pub fn page(
+    data: &ExperimentData,
+    domains: &[DomainAnalysis],
+    figures: &[DomainFigures],
+) -> String {
     let mut h = String::new();
     let done = data
         .runs
@@ -83,18 +88,32 @@ pub fn page(data: &ExperimentData, domains: &[DomainAnalysis], svgs: &[String]) 
               never does: its true value is censored at its current generation, so these \
               tests show what the stored history supports, not the final result.</p>\n";
     }
-    h += "<p>Figures: mean champion fitness of each generation (that generation's \
+    let _ = write!(
+        h,
+        "<p>Figures: mean champion fitness of each generation (that generation's \
           champion, not the best so far; a run stopped by the stop fitness keeps its final \
-          value) with 95% Student-t confidence bands. Tests: Kruskal-Wallis over the methods, \
+          value) with 95% Student-t confidence bands, clipped to the domain's fitness range \
+          and drawn only when every method has at least {MIN_BAND_RUNS} runs (the legend \
+          gives n). Species: the mean species count per method, and beside it each \
+          method's run of replicate {rep} with its species stacked in order of creation \
+          (one colour per species; each column sums to the population). Complexity: the \
+          champion CPPN's neurons and links, and its modules, mean over runs. ",
+        rep = domains
+            .iter()
+            .find_map(|a| a.species_runs.first())
+            .map_or(0, |r| r.replicate),
+    );
+    h += "Tests: Kruskal-Wallis over the methods, \
           then two-tailed Mann-Whitney U for every pair (exact p without ties, normal \
           approximation with tie and continuity correction otherwise), Bonferroni-corrected \
           and capped at 1; <span class=\"strong\">bold</span> p &lt; 0.01, \
           <span class=\"weak\">italic</span> p &lt; 0.05. Tables run worst to best.</p>\n\
           <p>Data: <a href=\"curves.csv\">curves.csv</a>, <a href=\"runs.csv\">runs.csv</a>, \
           <a href=\"methods.csv\">methods.csv</a>, <a href=\"tests.csv\">tests.csv</a>, \
+          <a href=\"complexity.csv\">complexity.csv</a>, <a href=\"species.csv\">species.csv</a>, \
           <a href=\"report.json\">report.json</a>.</p>\n";
-    for (a, svg) in domains.iter().zip(svgs) {
-        domain_section(&mut h, a, svg);
+    for (a, figures) in domains.iter().zip(figures) {
+        domain_section(&mut h, a, figures);
     }
     let _ = write!(
         h,
@@ -112,8 +131,13 @@ fn key(m: common::Method) -> String {
     )
 }
 
-fn domain_section(h: &mut String, a: &DomainAnalysis, svg: &str) {
-    let _ = write!(h, "<h2>{}</h2>\n<figure>{svg}</figure>\n", a.domain);
+fn domain_section(h: &mut String, a: &DomainAnalysis, f: &DomainFigures) {
+    let _ = write!(
+        h,
+        "<h2>{}</h2>\n<figure class=\"fitness\">{}</figure>\n\
+         <figure class=\"species\">{}</figure>\n<figure class=\"complexity\">{}</figure>\n",
+        a.domain, f.fitness, f.species, f.complexity
+    );
     let _ = write!(
         h,
         "<h3>Methods, worst to best by mean {}</h3>\n<table><tr><th class=\"l\">method</th>\

@@ -54,8 +54,30 @@ pub struct ReportFiles {
     pub domains: Vec<DomainAnalysis>,
 }
 
+/// What a report shows beyond its data.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ReportOptions {
+    /// The replicate whose species the species figure stacks, per method.
+    pub species_replicate: u32,
+}
+
+/// One domain's figures, as SVG text.
+#[derive(Debug, Clone)]
+pub struct DomainFigures {
+    /// Mean champion fitness per method (Figure 4's panel).
+    pub fitness: String,
+    /// Species count and sizes.
+    pub species: String,
+    /// Champion complexity.
+    pub complexity: String,
+}
+
 /// Writes the report of an experiment into `out` (created if missing).
-pub fn write_report(data: &ExperimentData, out: &Path) -> Result<ReportFiles, ReportError> {
+pub fn write_report(
+    data: &ExperimentData,
+    out: &Path,
+    options: &ReportOptions,
+) -> Result<ReportFiles, ReportError> {
     if data.runs.iter().all(|r| r.history.is_empty()) {
         return Err(ReportError::Empty(data.id));
     }
@@ -63,19 +85,31 @@ pub fn write_report(data: &ExperimentData, out: &Path) -> Result<ReportFiles, Re
         path: out.display().to_string(),
         source,
     })?;
-    let domains = analysis::analyse(data);
+    let domains = analysis::analyse(data, options.species_replicate);
     let mut all = Vec::new();
     let mut svgs = Vec::new();
     for a in &domains {
         let title = format!("{} ({} profile)", a.domain, data.profile);
-        let svg = plot::fitness_svg(a, &title).map_err(ReportError::Plot)?;
-        let path = out.join(format!("fitness_{}.svg", a.domain));
-        write_file(&path, &svg)?;
-        all.push(path);
-        svgs.push(svg);
+        let figures = DomainFigures {
+            fitness: plot::fitness_svg(a, &title).map_err(ReportError::Plot)?,
+            species: plot::species_svg(a, a.domain.as_str()).map_err(ReportError::Plot)?,
+            complexity: plot::complexity_svg(a, a.domain.as_str()).map_err(ReportError::Plot)?,
+        };
+        for (kind, svg) in [
+            ("fitness", &figures.fitness),
+            ("species", &figures.species),
+            ("complexity", &figures.complexity),
+        ] {
+            let path = out.join(format!("{kind}_{}.svg", a.domain));
+            write_file(&path, svg)?;
+            all.push(path);
+        }
+        svgs.push(figures);
     }
     let mut files = vec![
         ("curves.csv", curves_csv(&domains)),
+        ("complexity.csv", complexity_csv(&domains)),
+        ("species.csv", species_csv(&domains)),
         ("runs.csv", runs_csv(&domains)),
         ("methods.csv", methods_csv(&domains)),
         ("tests.csv", tests_csv(&domains)),
@@ -119,6 +153,53 @@ fn curves_csv(domains: &[DomainAnalysis]) -> String {
                     "{},{},{},{},{},{},{}",
                     a.domain, c.method, p.generation, p.n, p.mean, p.low, p.high
                 );
+            }
+        }
+    }
+    s
+}
+
+fn complexity_csv(domains: &[DomainAnalysis]) -> String {
+    let mut s =
+        String::from("domain,method,generation,n,species,cppn_neurons,cppn_links,modules\n");
+    for a in domains {
+        for (((sp, ne), li), mo) in a
+            .species
+            .iter()
+            .zip(&a.neurons)
+            .zip(&a.links)
+            .zip(&a.modules)
+        {
+            for (((p, q), r), t) in sp
+                .points
+                .iter()
+                .zip(&ne.points)
+                .zip(&li.points)
+                .zip(&mo.points)
+            {
+                let _ = writeln!(
+                    s,
+                    "{},{},{},{},{},{},{},{}",
+                    a.domain, sp.method, p.generation, p.n, p.mean, q.mean, r.mean, t.mean
+                );
+            }
+        }
+    }
+    s
+}
+
+fn species_csv(domains: &[DomainAnalysis]) -> String {
+    let mut s = String::from("domain,method,run,replicate,generation,species_id,size\n");
+    for a in domains {
+        for r in &a.species_runs {
+            for (g, sizes) in &r.generations {
+                for x in sizes {
+                    let _ = writeln!(
+                        s,
+                        "{},{},{},{},{g},{},{}",
+                        a.domain, r.method, r.run, r.replicate, x.id, x.size
+                    );
+                }
             }
         }
     }
@@ -220,7 +301,7 @@ pub fn export(
     if format == ExportFormat::Csv {
         writeln!(
             out,
-            "experiment,run,domain,method,replicate,generation,champion_fitness,best_fitness,mean_fitness,species,champion_modules,champion_brains_used,evaluations"
+            "experiment,run,domain,method,replicate,generation,champion_fitness,best_fitness,mean_fitness,species,champion_modules,champion_brains_used,evaluations,champion_neurons,champion_links"
         )?;
     }
     for r in &data.runs {
@@ -228,7 +309,7 @@ pub fn export(
             match format {
                 ExportFormat::Csv => writeln!(
                     out,
-                    "{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                    "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
                     data.id,
                     r.id,
                     r.domain,
@@ -241,7 +322,9 @@ pub fn export(
                     g.species,
                     g.champion_modules,
                     g.champion_brains_used,
-                    g.evaluations
+                    g.evaluations,
+                    g.champion_neurons,
+                    g.champion_links
                 )?,
                 ExportFormat::Jsonl => {
                     let mut v = serde_json::to_value(g).expect("generation serialises");
