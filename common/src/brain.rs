@@ -315,6 +315,27 @@ impl<N: Scalar> Brain<N> {
         self.out[k]
     }
 
+    /// Number of substrate inputs.
+    pub fn input_count(&self) -> usize {
+        self.n_in
+    }
+
+    /// Number of hidden neurons.
+    pub fn hidden_count(&self) -> usize {
+        self.n_hidden
+    }
+
+    /// Number of targets: hidden neurons, 3 outputs and the optional
+    /// preference neuron.
+    pub fn target_count(&self) -> usize {
+        self.n_targets
+    }
+
+    /// The hidden neurons' values after the last activation.
+    pub fn hidden(&self) -> &[N] {
+        &self.hidden[..self.n_hidden]
+    }
+
     /// Number of substrate links.
     pub fn links(&self) -> usize {
         self.src.len()

@@ -20,6 +20,7 @@ pub mod domain;
 pub mod evaluate;
 pub mod fingerprint;
 pub mod genome;
+pub mod inspect;
 pub mod math;
 pub mod names;
 pub mod profile;
