@@ -477,3 +477,124 @@ fn a_golden_genomes_replay_shows_the_original_codes_fitness() {
     ));
     assert!(e.contains("--method"), "{e}");
 }
+
+/// `(neurons, links)` of each `<svg>` that follows a `marker` in `html`, in
+/// order (each counted up to its `</svg>`).
+fn drawn(html: &str, marker: &str) -> Vec<(usize, usize)> {
+    html.split(marker)
+        .skip(1)
+        .map(|chunk| {
+            let svg = &chunk[..chunk.find("</svg>").expect("a whole svg")];
+            (
+                svg.matches("class=\"neuron\"").count(),
+                svg.matches("class=\"link\"").count(),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn the_replay_draws_every_neuron_and_link_and_animates_the_acting_brain() {
+    use common::evaluate::build_minds;
+    use common::genome::{Genome, GenomeLimits};
+    use common::profile::Original;
+    use common::{Domain, Method};
+
+    let dir = TempDir::new("replay-networks");
+    for (name, domain, method) in [
+        (
+            "team_patrol-MT2-h1gauss-o59",
+            Domain::TeamPatrol,
+            Method::Mt,
+        ),
+        (
+            "dual_task-2M-h1gauss-o35",
+            Domain::DualTask,
+            Method::TwoModules,
+        ),
+    ] {
+        let file = repo().join(format!("common/tests/golden/{name}.json"));
+        let genome = Genome::from_json(&read(&file), &GenomeLimits::default()).unwrap();
+        // What the drawings must hold, from the evaluation core itself.
+        let minds = build_minds::<Original>(&genome, domain, method);
+        let brains: Vec<(usize, usize)> = minds
+            .iter()
+            .flat_map(|m| &m.brains)
+            .map(|b| (b.input_count() + b.target_count(), b.links()))
+            .collect();
+        let cppn = (genome.neurons().len(), genome.links().len());
+
+        let page = dir.join(&format!("{name}.html"));
+        let svgs = dir.join(name);
+        ok(&run(
+            "master",
+            &[
+                "replay",
+                "--genome",
+                file.to_str().unwrap(),
+                "--domain",
+                domain.as_str(),
+                "--method",
+                method.as_str(),
+                "--profile",
+                "original",
+                "--out",
+                page.to_str().unwrap(),
+                "--svg",
+                svgs.to_str().unwrap(),
+            ],
+        ));
+        let (dom, console) = browse(&page, None);
+        assert!(console.is_empty(), "{name}: console messages: {console:#?}");
+        assert!(dom.contains("data-selftest=\"ok\""), "{name}");
+        assert_eq!(
+            drawn(&dom, "class=\"cppn\""),
+            vec![cppn],
+            "{name}: the CPPN"
+        );
+        assert_eq!(
+            drawn(&dom, "class=\"brainbox"),
+            brains,
+            "{name}: the brains"
+        );
+        let changes: usize = dom
+            .split("data-activation-changes=\"")
+            .nth(1)
+            .and_then(|s| s.split('"').next())
+            .and_then(|s| s.parse().ok())
+            .unwrap_or_else(|| panic!("{name}: no activation count"));
+        assert!(changes >= 10, "{name}: activations changed {changes} times");
+        assert!(
+            dom.contains("class=\"brainbox acting\""),
+            "{name}: an acting brain"
+        );
+        assert_eq!(
+            dom.contains("<div id=\"prefs\">preference outputs:"),
+            method.has_preference(),
+            "{name}: preferences shown for preference methods only"
+        );
+
+        // The same drawings as standalone files.
+        assert_eq!(
+            drawn(&read(&svgs.join("cppn.svg")), "class=\"cppn\""),
+            vec![cppn]
+        );
+        let several = minds.len() > 1;
+        let mut k = 0;
+        for (r, m) in minds.iter().enumerate() {
+            for b in 0..m.brains.len() {
+                let f = if several {
+                    format!("robot-{r}-brain-{b}.svg")
+                } else {
+                    format!("brain-{b}.svg")
+                };
+                assert_eq!(
+                    drawn(&read(&svgs.join(&f)), "class=\"brain\""),
+                    vec![brains[k]],
+                    "{name}: {f}"
+                );
+                k += 1;
+            }
+        }
+    }
+}

@@ -89,18 +89,35 @@ pub(super) async fn replay(a: ReplayArgs) -> anyhow::Result<()> {
     let label = ReplayLabel {
         title: format!("{title} ({domain}, {method})"),
     };
-    let (page, eval) =
+    let replay =
         tokio::task::spawn_blocking(move || replay_page(&genome, domain, method, profile, &label))
             .await?
             .map_err(|e| anyhow::anyhow!("{e}"))?;
-    let out = &a.out;
-    std::fs::write(out, page).with_context(|| format!("cannot write {}", out.display()))?;
-    outln!(
-        "replay of fitness {} ({} robot-steps) written to {}",
-        eval.fitness,
-        eval.robot_steps,
-        out.display()
-    )?;
+    let eval = &replay.evaluation;
+    if let Some(out) = &a.out {
+        std::fs::write(out, &replay.page)
+            .with_context(|| format!("cannot write {}", out.display()))?;
+        outln!(
+            "replay of fitness {} ({} robot-steps) written to {}",
+            eval.fitness,
+            eval.robot_steps,
+            out.display()
+        )?;
+    }
+    if let Some(dir) = &a.svg {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        let files = replay.drawings();
+        for (name, svg) in &files {
+            let path = dir.join(name);
+            std::fs::write(&path, svg)
+                .with_context(|| format!("cannot write {}", path.display()))?;
+        }
+        outln!(
+            "{} network drawings (the CPPN and every brain) written to {}",
+            files.len(),
+            dir.display()
+        )?;
+    }
     Ok(())
 }
 

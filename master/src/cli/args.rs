@@ -290,8 +290,12 @@ pub(crate) struct ReplayArgs {
     #[command(flatten)]
     pub(crate) source: SourceArgs,
     /// The HTML file to write.
+    #[arg(long, required_unless_present = "svg")]
+    pub(crate) out: Option<PathBuf>,
+    /// Also (or only) write the networks as standalone SVG files into this
+    /// directory: cppn.svg and one file per brain.
     #[arg(long)]
-    pub(crate) out: PathBuf,
+    pub(crate) svg: Option<PathBuf>,
 }
 
 impl ClientArgs {

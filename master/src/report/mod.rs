@@ -5,6 +5,7 @@
 pub mod analysis;
 pub mod data;
 pub mod html;
+pub mod network;
 pub mod plot;
 pub mod replay;
 pub mod stats;

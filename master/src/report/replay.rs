@@ -3,20 +3,97 @@
 //! rays) with play/pause and a time slider. The episode is re-simulated
 //! here with the exact evaluation, so the page shows what was scored.
 //!
+//! Beside the arena, the genome's CPPN and each robot's substrate brains
+//! ([`super::network`]): the acting brain is outlined in its robot's
+//! colour and its neurons coloured by their activation at the current
+//! step; preference methods show every brain's preference output.
+//!
 //! Opened with `#selftest`, the page draws every step of every environment
-//! once and marks `<body data-selftest="ok">` (the headless-browser test).
+//! once, counts the neurons whose colour changed from one step to the next
+//! (`data-activation-changes`) and marks `<body data-selftest="ok">` (the
+//! headless-browser test).
 
-use common::evaluate::{EvalError, Evaluation, evaluate};
+use std::fmt::Write as _;
+
+use common::evaluate::{EvalError, Evaluation};
 use common::genome::Genome;
+use common::inspect::{NetworkView, trace};
 use common::{Domain, Method, ProfileKind};
 
 use super::html::escape;
+use super::network::{brain_svg, cppn_svg};
+
+/// An activation rounded to 3 decimals: a thousandth of the colour scale,
+/// and a third of the page's size.
+fn milli(v: f64) -> f64 {
+    (v * 1000.0).round() / 1000.0
+}
+
+/// The drawings: the CPPN, and per robot a box per brain.
+fn networks(net: &NetworkView) -> (String, String) {
+    let cppn = cppn_svg(&net.cppn, "CPPN");
+    let mut brains = String::new();
+    let several = net.robots.len() > 1;
+    for (r, robot) in net.robots.iter().enumerate() {
+        let _ = write!(brains, "<div class=\"robot\" data-robot=\"{r}\">");
+        for (b, view) in robot.iter().enumerate() {
+            let title = if several {
+                format!("robot {r}, brain {b}")
+            } else {
+                format!("brain {b}")
+            };
+            let _ = write!(
+                brains,
+                "<div class=\"brainbox\" data-brain=\"{b}\">{}</div>",
+                brain_svg(view, &title)
+            );
+        }
+        brains.push_str("</div>");
+    }
+    (cppn, brains)
+}
 
 /// What the page is titled with.
 #[derive(Debug, Clone)]
 pub struct ReplayLabel {
     /// Heading, e.g. "run 12, generation 80".
     pub title: String,
+}
+
+/// A rendered replay.
+#[derive(Debug, Clone)]
+pub struct Replay {
+    /// The page.
+    pub page: String,
+    /// The evaluation it shows.
+    pub evaluation: Evaluation,
+    /// The genome's networks.
+    pub network: NetworkView,
+}
+
+impl Replay {
+    /// The drawings as standalone SVG files: `(file name, SVG)`, the CPPN
+    /// as `cppn.svg` and each brain as `brain-<b>.svg`, or
+    /// `robot-<r>-brain-<b>.svg` where robots differ (team patrol).
+    pub fn drawings(&self) -> Vec<(String, String)> {
+        let net = &self.network;
+        let mut files = vec![("cppn.svg".to_string(), cppn_svg(&net.cppn, "CPPN"))];
+        let several = net.robots.len() > 1;
+        for (r, robot) in net.robots.iter().enumerate() {
+            for (b, view) in robot.iter().enumerate() {
+                let (name, title) = if several {
+                    (
+                        format!("robot-{r}-brain-{b}.svg"),
+                        format!("robot {r}, brain {b}"),
+                    )
+                } else {
+                    (format!("brain-{b}.svg"), format!("brain {b}"))
+                };
+                files.push((name, brain_svg(view, &title)));
+            }
+        }
+        files
+    }
 }
 
 /// Simulates the genome and renders the page.
@@ -26,13 +103,15 @@ pub fn replay_page(
     method: Method,
     profile: ProfileKind,
     label: &ReplayLabel,
-) -> Result<(String, Evaluation), EvalError> {
-    let eval = evaluate(genome, domain, method, profile, true)?;
+) -> Result<Replay, EvalError> {
+    let (net, traced) = trace(genome, domain, method, profile)?;
+    let eval = traced.evaluation;
     let scenes = common::scene::scene(domain, profile);
     let envs: Vec<serde_json::Value> = scenes
         .iter()
         .zip(&eval.envs)
-        .map(|(scene, env)| {
+        .zip(&traced.steps)
+        .map(|((scene, env), acts)| {
             // Poses rounded to 0.01 units: a tenth of a pixel at any zoom
             // the page offers, and a third of the file size.
             let steps: Vec<serde_json::Value> = env
@@ -55,10 +134,30 @@ pub fn replay_page(
                     serde_json::json!([poses, s.brains])
                 })
                 .collect();
+            // Per step, per robot: [acting brain, its neuron values,
+            // every brain's preference].
+            let acts: Vec<serde_json::Value> = acts
+                .iter()
+                .map(|robots| {
+                    serde_json::Value::Array(
+                        robots
+                            .iter()
+                            .map(|a| {
+                                let values: Vec<f64> =
+                                    a.values.iter().copied().map(milli).collect();
+                                let prefs: Vec<f64> =
+                                    a.preferences.iter().copied().map(milli).collect();
+                                serde_json::json!([a.brain, values, prefs])
+                            })
+                            .collect(),
+                    )
+                })
+                .collect();
             serde_json::json!({
                 "scene": scene,
                 "score": env.score,
                 "steps": steps,
+                "acts": acts,
             })
         })
         .collect();
@@ -75,10 +174,17 @@ pub fn replay_page(
     });
     // `</` cannot end the script element early: JSON escapes it.
     let json = data.to_string().replace("</", "<\\/");
+    let (cppn, brains) = networks(&net);
     let page = TEMPLATE
         .replace("{{TITLE}}", &escape(&label.title))
+        .replace("{{CPPN}}", &cppn)
+        .replace("{{BRAINS}}", &brains)
         .replace("{{DATA}}", &json);
-    Ok((page, eval))
+    Ok(Replay {
+        page,
+        evaluation: eval,
+        network: net,
+    })
 }
 
 const TEMPLATE: &str = r##"<!DOCTYPE html>
@@ -88,6 +194,11 @@ body{font-family:sans-serif;margin:1em;color:#222}
 #bar{display:flex;gap:0.6em;align-items:center;flex-wrap:wrap;margin:0.5em 0}
 #slider{width:420px}canvas{border:1px solid #aaa;background:#fff}
 .key{display:inline-block;width:0.9em;height:0.9em;margin:0 3px 0 10px;border-radius:50%}
+#main{display:flex;flex-wrap:wrap;gap:1em;align-items:flex-start}
+#nets{max-width:800px}#nets h3{margin:0.3em 0;font-size:1em}
+.robot{display:flex;flex-wrap:wrap;gap:6px}.brainbox{border:3px solid transparent;border-radius:4px;opacity:0.45}
+.brainbox.acting{opacity:1}#prefs{font-size:0.85em;margin:0.3em 0}
+.pref{display:inline-block;height:0.8em;vertical-align:middle;margin:0 4px}
 </style></head><body>
 <h2 id="title"></h2>
 <div id="info"></div>
@@ -100,8 +211,17 @@ body{font-family:sans-serif;margin:1em;color:#222}
 <label><input id="rays" type="checkbox" checked> rays</label>
 <label><input id="trail" type="checkbox" checked> trail</label>
 </div>
-<canvas id="view" width="720" height="720"></canvas>
-<div id="legend"></div>
+<div id="main">
+<div><canvas id="view" width="720" height="720"></canvas>
+<div id="legend"></div></div>
+<div id="nets">
+<h3>Brains <select id="robot"></select> <small>(acting brain outlined; neurons coloured by activation, white 0 to orange 1)</small></h3>
+<div id="prefs"></div>
+<div id="brains">{{BRAINS}}</div>
+<h3>CPPN</h3>
+<div id="cppn">{{CPPN}}</div>
+</div>
+</div>
 <script id="episode" type="application/json">{{DATA}}</script>
 <script>
 "use strict";
@@ -193,6 +313,41 @@ function draw() {
   });
   $("step").textContent = `step ${step + 1} / ${e.steps.length}, brains ${s[1].join(", ")}`;
   $("slider").value = step;
+  drawBrains();
+}
+function heat(v) {
+  const t = Math.max(0, Math.min(1, v));
+  return `rgb(255,${Math.round(255 - 96 * t)},${Math.round(255 - 255 * t)})`;
+}
+let robot = 0;
+const robots = document.querySelectorAll(".robot");
+robots.forEach((el, r) => { const o = document.createElement("option"); o.value = r;
+  o.textContent = `robot ${r}`; $("robot").appendChild(o); });
+if (robots.length < 2) $("robot").style.display = "none";
+function showRobot() {
+  robots.forEach((el, r) => { el.style.display = r === robot ? "flex" : "none"; });
+}
+$("robot").onchange = ev => { robot = +ev.target.value; showRobot(); draw(); };
+// Colours the selected robot's acting brain by its neuron values at the
+// current step; the other brains are dimmed and keep their last colours.
+function drawBrains() {
+  const e = D.envs[env];
+  if (!e.acts || e.acts.length === 0) return;
+  const a = e.acts[Math.min(step, e.acts.length - 1)][robot];
+  if (!a) return;
+  const [brain, values, prefs] = a;
+  const boxes = robots[robot].querySelectorAll(".brainbox");
+  boxes.forEach((box, b) => {
+    const on = b === brain;
+    box.classList.toggle("acting", on);
+    box.style.borderColor = on ? colour(b) : "transparent";
+    if (on) box.querySelectorAll("circle.neuron").forEach(c => {
+      c.setAttribute("fill", heat(values[+c.dataset.k]));
+    });
+  });
+  $("prefs").innerHTML = prefs.length === 0 ? "" : "preference outputs: " + prefs.map((p, b) =>
+    `<span class="key" style="background:${colour(b)}"></span>${p.toFixed(3)}` +
+    `<span class="pref" style="width:${Math.round(60 * p)}px;background:${colour(b)}"></span>`).join("");
 }
 function selectEnv(i) {
   env = i; step = 0; $("slider").max = Math.max(0, D.envs[env].steps.length - 1); draw();
@@ -211,13 +366,33 @@ function tick(now) {
   }
   requestAnimationFrame(tick);
 }
+showRobot();
 selectEnv(0);
-// "#selftest": draw every step of every environment once, then stop half
-// way through the first (what the headless-browser test looks at).
+// "#selftest": draw every step of every environment once for every robot,
+// counting neuron colours that change from one step to the next, then
+// stop half way through the first (what the headless-browser test looks at).
 if (location.hash === "#selftest") {
   playing = false;
-  D.envs.forEach((e, i) => { selectEnv(i); for (step = 0; step < e.steps.length; step++) draw(); });
+  let changes = 0;
+  const fills = () => Array.from(document.querySelectorAll(".brainbox.acting circle.neuron"),
+    c => c.getAttribute("fill")).join(" ");
+  robots.forEach((el, r) => {
+    robot = r; showRobot();
+    D.envs.forEach((e, i) => {
+      selectEnv(i);
+      let before = fills();
+      for (step = 0; step < e.steps.length; step++) {
+        // The arena once (robot 0's pass), the brains for every robot.
+        if (r === 0) draw(); else drawBrains();
+        const now = fills();
+        if (now !== before) changes++;
+        before = now;
+      }
+    });
+  });
+  robot = 0; showRobot();
   selectEnv(0); step = Math.floor(D.envs[0].steps.length / 2); draw();
+  document.body.dataset.activationChanges = changes;
   document.body.dataset.selftest = "ok";
 }
 document.body.dataset.ready = "1";
