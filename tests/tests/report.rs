@@ -7,6 +7,7 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 use std::process::Command;
+use std::time::Duration;
 
 use e2e::*;
 
@@ -68,7 +69,11 @@ fn chromium() -> std::path::PathBuf {
 /// Loads the page with `#selftest` in headless Chromium: returns the DOM
 /// and every console message.
 fn browse(page: &Path, screenshot: Option<&Path>) -> (String, Vec<String>) {
-    let url = format!("file://{}#selftest", page.display());
+    browse_url(&format!("file://{}#selftest", page.display()), screenshot)
+}
+
+/// Loads a URL in headless Chromium: returns the DOM and every console message.
+fn browse_url(url: &str, screenshot: Option<&Path>) -> (String, Vec<String>) {
     let mut cmd = Command::new(chromium());
     cmd.args([
         "--headless",
@@ -83,7 +88,7 @@ fn browse(page: &Path, screenshot: Option<&Path>) -> (String, Vec<String>) {
         Some(p) => cmd.arg(format!("--screenshot={}", p.display())),
         None => cmd.arg("--dump-dom"),
     };
-    let o = cmd.arg(&url).output().expect("chromium runs");
+    let o = cmd.arg(url).output().expect("chromium runs");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let console = String::from_utf8_lossy(&o.stderr)
         .lines()
@@ -597,4 +602,104 @@ fn the_replay_draws_every_neuron_and_link_and_animates_the_acting_brain() {
             }
         }
     }
+}
+
+/// The attribute `name="..."` of the first element that has it.
+fn attribute(dom: &str, name: &str) -> Option<String> {
+    let rest = dom.split(&format!("{name}=\"")).nth(1)?;
+    rest.split('"').next().map(str::to_string)
+}
+
+/// A raw HTTP/1.1 request to the live page: the status line.
+fn http_status(port: u16, method: &str, path: &str) -> String {
+    use std::io::{Read, Write};
+    let mut s = std::net::TcpStream::connect(("127.0.0.1", port)).unwrap();
+    write!(
+        s,
+        "{method} {path} HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Length: 0\r\nConnection: close\r\n\r\n"
+    )
+    .unwrap();
+    let mut out = String::new();
+    s.read_to_string(&mut out).unwrap();
+    out.lines().next().unwrap_or_default().to_string()
+}
+
+#[test]
+fn the_live_page_shows_a_serving_masters_runs_advancing() {
+    let dir = TempDir::new("live");
+    let db = dir.join("live.sqlite");
+    let (port, live) = (free_port(), free_port());
+    let live_addr = format!("127.0.0.1:{live}");
+    let mut master = start_master(&dir, port, &db, &["--live", &live_addr], "master.log");
+    let url = format!("http://{live_addr}/");
+    // Before any experiment: the page says so, without an error.
+    let (dom, console) = browse_url(&url, None);
+    assert!(console.is_empty(), "{console:#?}");
+    assert_eq!(attribute(&dom, "data-ready").as_deref(), Some("1"), "{dom}");
+    assert!(dom.contains("no worker connected"), "{dom}");
+
+    let toml = dir.join("live.toml");
+    std::fs::write(
+        &toml,
+        "name = \"live\"\nseed = 4\ndomains = [\"dual_task\"]\nmethods = [\"1M\", \"MMD\"]\n\
+         runs = 1\ngenerations = 400\npopulation = 60\n",
+    )
+    .unwrap();
+    let addr = format!("http://127.0.0.1:{port}");
+    ok(&run(
+        "master",
+        &["submit", toml.to_str().unwrap(), "--addr", &addr],
+    ));
+    let mut worker = start_worker(&dir, port, "w1", &[]);
+    let generations = |dom: &str| -> u64 {
+        attribute(dom, "data-generations")
+            .and_then(|g| g.parse().ok())
+            .unwrap_or_else(|| panic!("no generation count in {dom}"))
+    };
+    wait_until(Duration::from_secs(60), "a stored generation", || {
+        max_generation(&db) >= 2
+    });
+    let (first, console) = browse_url(&url, None);
+    assert!(console.is_empty(), "{console:#?}");
+    let g1 = generations(&first);
+    assert!(g1 >= 2, "{first}");
+    assert!(
+        first.contains("<td class=\"l\">live</td>"),
+        "the experiment is listed"
+    );
+    assert!(first.contains("<tr data-run=\"1\">"), "run 1 is listed");
+    assert!(
+        first.contains("class=\"curve\" data-domain=\"dual_task\""),
+        "the fitness curves"
+    );
+    assert!(first.contains(">w1</td>"), "the worker is listed");
+    wait_until(Duration::from_secs(60), "more generations", || {
+        u64::from(max_generation(&db)) > g1
+    });
+    let (second, _) = browse_url(&url, None);
+    let g2 = generations(&second);
+    assert!(g2 > g1, "the page shows {g1} then {g2} generations");
+    // Run 1's generation cell advanced too.
+    let cell = |dom: &str| -> u32 {
+        dom.split("<tr data-run=\"1\">")
+            .nth(1)
+            .and_then(|r| r.split("<td class=\"generation\">").nth(1))
+            .and_then(|c| c.split('<').next())
+            .and_then(|c| c.parse().ok())
+            .expect("run 1's generation")
+    };
+    assert!(cell(&second) >= cell(&first));
+
+    // Read-only: nothing but GET is served, and only the two routes.
+    assert!(http_status(live, "GET", "/").contains("200"));
+    assert!(http_status(live, "GET", "/live.json").contains("200"));
+    for method in ["POST", "PUT", "DELETE"] {
+        let status = http_status(live, method, "/");
+        assert!(status.contains("405"), "{method}: {status}");
+    }
+    assert!(http_status(live, "GET", "/control").contains("404"));
+    assert!(http_status(live, "GET", "/live.json?experiment=x").contains("400"));
+    assert!(http_status(live, "GET", "/live.json?experiment=99").contains("404"));
+    worker.kill();
+    master.kill();
 }

@@ -140,6 +140,10 @@ pub(crate) struct ServeArgs {
     /// Serve Prometheus metrics on this address.
     #[arg(long)]
     pub(crate) metrics: Option<SocketAddr>,
+    /// Serve the live page (experiments, runs, workers, evaluations/s,
+    /// fitness so far; read-only, no token) on this address.
+    #[arg(long)]
+    pub(crate) live: Option<SocketAddr>,
     /// Require this bearer token (file) for Work and mutating Control calls.
     #[arg(long)]
     pub(crate) token_file: Option<PathBuf>,

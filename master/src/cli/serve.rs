@@ -43,12 +43,29 @@ pub(super) async fn serve(a: ServeArgs, log: LogFormat) -> anyhow::Result<()> {
     if let Some(addr) = a.metrics {
         master::metrics::install(addr).map_err(|e| anyhow::anyhow!("metrics on {addr}: {e}"))?;
     }
+    let live = match a.live {
+        Some(addr) => {
+            let l = TcpListener::bind(addr)
+                .await
+                .with_context(|| format!("cannot listen on {addr} for the live page"))?;
+            tracing::info!(%addr, "live page serving");
+            Some(tokio::spawn(master::service::live::serve_live(
+                Arc::clone(&master),
+                l,
+                std::future::pending(),
+            )))
+        }
+        None => None,
+    };
     let listen = a.listen;
     let listener = TcpListener::bind(listen)
         .await
         .with_context(|| format!("cannot listen on {listen}"))?;
     tracing::info!(%listen, db = %a.db.display(), fingerprint = %master.fingerprint, "master serving");
     serve_master(master, listener, tls, shutdown_signal()).await?;
+    if let Some(task) = live {
+        task.abort();
+    }
     tracing::info!("master stopped");
     Ok(())
 }

@@ -13,6 +13,7 @@
 
 pub mod auth;
 pub mod control;
+pub mod live;
 pub mod work;
 pub mod writer;
 
