@@ -261,7 +261,7 @@ function plot(d) {
   d.methods.forEach((m, i) => {
     const line = m.points.map(p => `${X(p[0]).toFixed(1)},${Y(p[1]).toFixed(1)}`).join(" ");
     s += `<polyline fill="none" stroke="${m.colour}" stroke-width="2" points="${line}"/>` +
-      `<text x="${L + 8 + 70 * i}" y="${T + 12}" font-size="10" fill="${m.colour}">${esc(m.method)} (n=${m.runs})</text>`;
+      `<text x="${L + 110 + 70 * i}" y="16" font-size="10" fill="${m.colour}">${esc(m.method)} (n=${m.runs})</text>`;
   });
   return s + "</svg>";
 }
@@ -270,8 +270,9 @@ function render(d, now) {
   const evals = d.evaluations, perSec = d.evaluations_per_second;
   const running = d.runs.filter(r => r.state === "running").length;
   $("status").textContent = `updated ${new Date(now).toLocaleTimeString()} · mbhyperneat ${d.version} · fingerprint ${d.fingerprint}`;
-  $("summary").innerHTML = `<p><b>${d.experiments.length}</b> experiments, <b>${d.runs.length}</b> runs ` +
-    `(${running} running), <b>${d.workers.length}</b> workers with ${d.workers.reduce((s, w) => s + w.slots, 0)} slots, ` +
+  const n = (k, what) => `<b>${k.toLocaleString("en-US")}</b> ${what}${k === 1 ? "" : "s"}`;
+  $("summary").innerHTML = `<p>${n(d.experiments.length, "experiment")}, ${n(d.runs.length, "run")} ` +
+    `(${running} running), ${n(d.workers.length, "worker")} with ${d.workers.reduce((s, w) => s + w.slots, 0)} slots, ` +
     `<b>${evals.toLocaleString("en-US")}</b> evaluations, <b id="rate">${rate(perSec)}</b> evaluations/s.</p>` +
     table([["experiment", "l"], ["name", "l"], ["runs"], ["done"]], d.experiments.map(e =>
       `<tr><td class="l">${e.id}</td><td class="l">${esc(e.name)}${e.cancelled ? " (cancelled)" : ""}</td>` +
