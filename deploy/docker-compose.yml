@@ -3,6 +3,7 @@
 #   echo "$(head -c 24 /dev/urandom | base64)" > deploy/token    # the shared secret
 #   docker-compose -f deploy/docker-compose.yml up -d --scale worker=2
 #   grpcurl -plaintext localhost:50051 list
+#   open http://localhost:8080/                                  # the live page (read-only)
 #
 # The master's SQLite file lives in the named volume mbh-data. Works with
 # docker-compose v1 and `docker compose` v2 (scale with --scale).
@@ -23,8 +24,12 @@ services:
       - /data/mbh.sqlite
       - --token-file
       - /run/secrets/mbh_token
+      - --live
+      - 0.0.0.0:8080
     ports:
       - "${MBH_PORT:-50051}:50051"
+      # The live page, on the host's loopback only: it needs no token.
+      - "127.0.0.1:${MBH_LIVE_PORT:-8080}:8080"
     volumes:
       - mbh-data:/data
     secrets:

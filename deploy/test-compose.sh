@@ -82,10 +82,12 @@ mkdir -p "$ctx"
 grep -q '^HEALTHCHECK' "$ctx/Dockerfile" || { say "could not extract the runtime stage"; exit 1; }
 DOCKER_BUILDKIT=0 docker build --quiet --build-arg "RUNTIME_BASE=mbh-base:$tag" -t "mbh:$tag" "$ctx" >/dev/null
 
-port=$(python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
+free_port() { python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])'; }
+port=$(free_port)
+live_port=$(free_port)
 head -c 24 /dev/urandom | base64 > "$work/token"
 chmod 644 "$work/token"
-export MBH_IMAGE="mbh:$tag" MBH_PORT="$port" MBH_TOKEN_FILE="$work/token"
+export MBH_IMAGE="mbh:$tag" MBH_PORT="$port" MBH_LIVE_PORT="$live_port" MBH_TOKEN_FILE="$work/token"
 addr="http://127.0.0.1:$port"
 
 say "starting the cluster: 1 master, 2 workers, port $port"
@@ -108,6 +110,12 @@ echo "${submitted%%$'\n'*}"
 runs=$($M status --addr "$addr" | awk 'NR > 1' | wc -l)
 run1=$(grpcurl -plaintext -d '{"run_id": 1}' "127.0.0.1:$port" mbhyperneat.v1.Control/GetRun)
 grep -q '"state": "RUN_STATE_RUNNING"' <<<"$run1" || { say "GetRun does not show run 1 running: $run1"; exit 1; }
+
+live=$(python3 -c 'import json, sys, urllib.request
+d = json.load(urllib.request.urlopen(sys.argv[1]))
+print(len(d["runs"]), d["experiments"][0]["name"])' "http://127.0.0.1:$live_port/live.json")
+[ "$live" = "$runs compose-test" ] || { say "the live page shows '$live', not $runs runs"; exit 1; }
+say "live page on port $live_port: $live"
 
 generation() { grpcurl -plaintext -d '{"run_id": 1}' "127.0.0.1:$port" mbhyperneat.v1.Control/GetRun \
     | python3 -c 'import json, sys; print(json.load(sys.stdin).get("generation", 0))'; }

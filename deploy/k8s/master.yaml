@@ -48,6 +48,8 @@ spec:
             - /etc/mbh/token
             - --metrics
             - 0.0.0.0:9184
+            - --live
+            - 0.0.0.0:8080
             - --log-format
             - json
           ports:
@@ -55,6 +57,8 @@ spec:
               containerPort: 50051
             - name: metrics
               containerPort: 9184
+            - name: live
+              containerPort: 8080
           readinessProbe:
             grpc:
               port: 50051

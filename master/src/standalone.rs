@@ -35,6 +35,8 @@ pub struct StandaloneOptions {
     pub workers: usize,
     /// Evaluation threads per local worker.
     pub slots: usize,
+    /// Where to serve the live page, if anywhere.
+    pub live: Option<SocketAddr>,
 }
 
 /// Why the standalone system could not start.
@@ -49,6 +51,14 @@ pub enum StandaloneError {
     /// No loopback port.
     #[error("cannot bind a loopback port: {0}")]
     Bind(std::io::Error),
+    /// The live page's address cannot be bound.
+    #[error("cannot listen on {addr} for the live page: {source}")]
+    Live {
+        /// The address asked for.
+        addr: SocketAddr,
+        /// The cause.
+        source: std::io::Error,
+    },
     /// The loopback address is not a usable URL (cannot happen).
     #[error(transparent)]
     Transport(#[from] TransportError),
@@ -65,6 +75,7 @@ pub struct Standalone {
     server: JoinHandle<Result<(), ServeError>>,
     stop_workers: watch::Sender<bool>,
     workers: Vec<JoinHandle<Result<(), worker::connect::ConnectError>>>,
+    live: Option<JoinHandle<std::io::Result<()>>>,
 }
 
 impl Standalone {
@@ -89,6 +100,19 @@ impl Standalone {
             .await
             .map_err(StandaloneError::Bind)?;
         let addr = listener.local_addr().map_err(StandaloneError::Bind)?;
+        let live = match opts.live {
+            Some(at) => {
+                let l = TcpListener::bind(at)
+                    .await
+                    .map_err(|source| StandaloneError::Live { addr: at, source })?;
+                Some(tokio::spawn(crate::service::live::serve_live(
+                    std::sync::Arc::clone(&master),
+                    l,
+                    std::future::pending(),
+                )))
+            }
+            None => None,
+        };
         let url = format!("http://{addr}");
         let (stop_server, stopped) = oneshot::channel::<()>();
         let server = tokio::spawn(serve(master, listener, None, async {
@@ -115,6 +139,7 @@ impl Standalone {
             server,
             stop_workers,
             workers,
+            live,
         })
     }
 
@@ -137,5 +162,8 @@ impl Standalone {
         }
         let _ = self.stop_server.send(());
         let _ = tokio::time::timeout(SERVER_STOP_WAIT, self.server).await;
+        if let Some(live) = self.live {
+            live.abort();
+        }
     }
 }

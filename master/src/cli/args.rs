@@ -190,6 +190,10 @@ pub(crate) struct RunArgs {
     /// Directory for the summary.
     #[arg(long, default_value = "out")]
     pub(crate) out: PathBuf,
+    /// Serve the live page on this address while the experiment runs
+    /// (read-only), e.g. 127.0.0.1:8080.
+    #[arg(long)]
+    pub(crate) live: Option<std::net::SocketAddr>,
 }
 
 /// Submit an experiment TOML to a master.

@@ -62,11 +62,15 @@ pub(super) async fn run(a: RunArgs, log: LogFormat) -> anyhow::Result<()> {
         db: a.db.clone(),
         workers: a.local_workers,
         slots: a.slots,
+        live: a.live,
     };
     let system = Standalone::start(&opts).await?;
     let mut client = client::connect(system.target()).await?;
     let started = Instant::now();
     let created = client::create_experiment(&mut client, toml).await?;
+    if let Some(live) = a.live {
+        eprintln!("live page on http://{live}/");
+    }
     eprintln!(
         "experiment {} '{}': {} runs, {} local workers x {} slots, master on {}",
         created.experiment_id,
