@@ -704,6 +704,28 @@ impl Store {
             .map_err(self.err())
     }
 
+    /// A run's champion fitness of every stored generation after `after`,
+    /// `(generation, fitness)` in order: what the live page's curves need,
+    /// read through the primary key without the rest of the rows (a row's
+    /// champion genome makes reading whole rows slow).
+    pub fn champion_fitness_after(
+        &self,
+        run: u64,
+        after: u32,
+    ) -> Result<Vec<(u32, f64)>, StoreError> {
+        let conn = self.conn.lock().expect("store lock");
+        let mut stmt = conn
+            .prepare_cached(
+                "SELECT generation, champion_fitness FROM generations
+                 WHERE run_id = ?1 AND generation > ?2 ORDER BY generation",
+            )
+            .map_err(self.err())?;
+        stmt.query_map(params![run as i64, after], |r| Ok((r.get(0)?, r.get(1)?)))
+            .map_err(self.err())?
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(self.err())
+    }
+
     /// The champion genome JSON and brain steps of a generation (0 = the latest).
     pub fn champion(
         &self,

@@ -278,6 +278,21 @@ fn value_at(run: &RunData, g: u32, value: impl Fn(&GenerationStats) -> f64) -> O
     }
 }
 
+/// The champion fitness curves of one domain's runs, in method order (the
+/// live page's curves: the same as the report's).
+pub fn fitness_curves(runs: &[RunData], domain: Domain) -> Vec<Curve> {
+    let runs: Vec<&RunData> = runs
+        .iter()
+        .filter(|r| r.domain == domain && !r.history.is_empty())
+        .collect();
+    let methods: Vec<Method> = Method::ALL
+        .iter()
+        .copied()
+        .filter(|m| runs.iter().any(|r| r.method == *m))
+        .collect();
+    curves_of(&runs, &methods, |g| g.champion_fitness)
+}
+
 /// One curve per method of `value` over the generations every run of the
 /// method has reached (an unfinished run dropping out would bias the mean).
 fn curves_of(

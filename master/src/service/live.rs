@@ -18,14 +18,22 @@ use serde::Deserialize;
 use serde_json::{Value, json};
 use tokio::net::TcpListener;
 
+use common::Domain;
+
 use super::Master;
-use crate::report::analysis::analyse;
-use crate::report::data::ExperimentData;
+use crate::report::analysis::fitness_curves;
+use crate::report::data::RunData;
 use crate::report::plot::colour;
+use crate::run::GenerationStats;
+use crate::store::RunRow;
 
 /// How often the curves of an experiment are recomputed at most (they
-/// read every stored generation of its runs).
+/// read every stored generation's champion fitness of its runs).
 const CURVES_EVERY: Duration = Duration::from_secs(2);
+/// ...and never more often than this many times their last computation's
+/// time apart, so that a page left open on a large experiment costs the
+/// master at most a tenth of a core.
+const CURVES_DUTY: u32 = 10;
 
 /// Runs the live page on `listener` until `shutdown` completes.
 pub async fn serve_live(
@@ -57,7 +65,11 @@ struct CurvesCache {
     experiment: u64,
     generations: u64,
     at: Instant,
+    took: Duration,
     json: Value,
+    /// Per run, its champion fitness by generation so far (only newer
+    /// generations are read at each refresh).
+    fitness: std::collections::HashMap<u64, Vec<(u32, f64)>>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -148,7 +160,11 @@ fn snapshot(live: &Live, asked: Option<u64>) -> Result<Value, (StatusCode, Strin
                 .filter(|r| r.experiment_id == id)
                 .map(|r| u64::from(r.generation))
                 .sum();
-            curves(live, id, stored).map_err(internal)?
+            let name = experiments
+                .iter()
+                .find(|e| e.id == id)
+                .map_or("", |e| e.name.as_str());
+            curves(live, id, name, &runs, stored).map_err(internal)?
         }
         None => Value::Null,
     };
@@ -173,21 +189,65 @@ fn snapshot(live: &Live, asked: Option<u64>) -> Result<Value, (StatusCode, Strin
 
 /// Mean champion fitness per method and domain of one experiment, cached
 /// until its runs store more generations and [`CURVES_EVERY`] has passed.
-fn curves(live: &Live, id: u64, stored: u64) -> Result<Value, String> {
+fn curves(live: &Live, id: u64, name: &str, runs: &[RunRow], stored: u64) -> Result<Value, String> {
     let mut cache = live.curves.lock().expect("curves lock");
     if let Some(c) = cache.as_ref()
         && c.experiment == id
-        && (c.generations == stored || c.at.elapsed() < CURVES_EVERY)
+        && (c.generations == stored || c.at.elapsed() < CURVES_EVERY.max(c.took * CURVES_DUTY))
     {
         return Ok(c.json.clone());
     }
-    let data = ExperimentData::from_store(&live.master.store, id).map_err(|e| e.to_string())?;
-    let domains: Vec<Value> = analyse(&data, 0)
+    let started = Instant::now();
+    let mut fitness = match cache.take() {
+        Some(c) if c.experiment == id => c.fitness,
+        _ => Default::default(),
+    };
+    let mut data = Vec::new();
+    for r in runs.iter().filter(|r| r.experiment_id == id) {
+        let known = fitness.entry(r.id).or_default();
+        let after = known.last().map_or(0, |&(g, _)| g);
+        known.extend(
+            live.master
+                .store
+                .champion_fitness_after(r.id, after)
+                .map_err(|e| e.to_string())?,
+        );
+        data.push(RunData {
+            id: r.id,
+            domain: r.plan.domain,
+            method: r.plan.method,
+            replicate: r.plan.replicate,
+            state: r.state,
+            generations: r.plan.generations,
+            history: known
+                .iter()
+                .map(|&(generation, champion_fitness)| GenerationStats {
+                    generation,
+                    champion_fitness,
+                    best_fitness: 0.0,
+                    mean_fitness: 0.0,
+                    species: 0,
+                    champion_modules: 0,
+                    champion_brains_used: 0,
+                    evaluations: 0,
+                    champion_neurons: 0,
+                    champion_links: 0,
+                    species_sizes: Vec::new(),
+                })
+                .collect(),
+            champion: None,
+        });
+    }
+    let mut domains_seen: Vec<Domain> = data.iter().map(|r| r.domain).collect();
+    domains_seen.sort_by_key(|d| Domain::ALL.iter().position(|x| x == d));
+    domains_seen.dedup();
+    let domains: Vec<Value> = domains_seen
         .iter()
-        .map(|a| {
+        .map(|&domain| {
+            let curves = fitness_curves(&data, domain);
             json!({
-                "domain": a.domain.as_str(),
-                "methods": a.curves.iter().map(|c| {
+                "domain": domain.as_str(),
+                "methods": curves.iter().map(|c| {
                     let col = colour(c.method);
                     json!({
                         "method": c.method.as_str(),
@@ -199,12 +259,14 @@ fn curves(live: &Live, id: u64, stored: u64) -> Result<Value, String> {
             })
         })
         .collect();
-    let json = json!({ "experiment": id, "name": data.name, "domains": domains });
+    let json = json!({ "experiment": id, "name": name, "domains": domains });
     *cache = Some(CurvesCache {
         experiment: id,
         generations: stored,
         at: Instant::now(),
+        took: started.elapsed(),
         json: json.clone(),
+        fitness,
     });
     Ok(json)
 }
