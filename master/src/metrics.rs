@@ -26,6 +26,13 @@ pub fn record(s: &Scheduler) {
     metrics::counter!("mbh_rejects_total").absolute(c.rejects);
     metrics::counter!("mbh_invalid_results_total").absolute(c.invalid_results);
     metrics::counter!("mbh_duplicate_evaluations_total").absolute(c.duplicate_evaluations);
+    metrics::counter!("mbh_audits_sent_total").absolute(c.audits_sent);
+    metrics::counter!("mbh_audits_agreed_total").absolute(c.audits_agreed);
+    metrics::counter!("mbh_audits_disagreed_total").absolute(c.audits_disagreed);
+    metrics::counter!("mbh_audits_skipped_total").absolute(c.audits_skipped);
+    metrics::counter!("mbh_quarantines_total").absolute(c.quarantines);
+    metrics::counter!("mbh_reevaluations_total").absolute(c.reevaluations);
+    metrics::gauge!("mbh_quarantined_workers").set(s.quarantined().count() as f64);
     metrics::gauge!("mbh_live_leases").set(s.live_leases() as f64);
     metrics::gauge!("mbh_workers").set(s.workers().count() as f64);
     let (mut running, mut paused) = (0, 0);

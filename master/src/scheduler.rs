@@ -9,12 +9,26 @@
 //! different workers pauses its run. Results are stored by genome index, so
 //! a generation is applied in genome order whatever the arrival order, and
 //! only once every genome has exactly one accepted result.
+//!
+//! Audits: a sample of each generation's genomes (drawn from a generator
+//! of the scheduler's own, seeded by run and generation, so evolution's
+//! stream is untouched) is leased again, once the generation's results are
+//! all in, to a worker of another name, and the two evaluations are
+//! compared whole (their encoded bytes: fitness and per-environment score
+//! bits, brain steps, collisions, robot-steps). A generation completes only
+//! when its audits agree. On a disagreement a third worker, of a third
+//! name, decides; the name in the minority is quarantined: its leases are
+//! revoked, every result it gave to a generation not yet applied is
+//! evaluated again elsewhere, and it gets no work until released. An audit
+//! with no worker of another name connected is skipped and counted.
 
 use std::collections::{BTreeMap, BTreeSet, HashMap, VecDeque};
 use std::time::{Duration, Instant};
 
 use common::evaluate::MIN_FITNESS;
+use common::rng::splitmix64;
 use common::{Domain, Method, ProfileKind};
+use prost::Message as _;
 use proto::{encoded, v1};
 use tokio::sync::mpsc;
 
@@ -41,7 +55,16 @@ pub struct SchedulerConfig {
     pub max_batch: usize,
     /// Genomes in flight per worker slot (pipelining).
     pub in_flight_per_slot: usize,
+    /// Share of each generation's genomes evaluated a second time by a
+    /// worker of another name (0 turns audits off).
+    pub audit_rate: f64,
 }
+
+/// The default audit rate: one genome in a hundred (docs/reliability.md).
+pub const DEFAULT_AUDIT_RATE: f64 = 0.01;
+/// Mixed into the audit sample's seed, so it shares no stream with a run's
+/// generator (an arbitrary constant: the ASCII of "mbhaudit").
+const AUDIT_SALT: u64 = 0x6d62_6861_7564_6974;
 
 impl Default for SchedulerConfig {
     fn default() -> Self {
@@ -52,6 +75,7 @@ impl Default for SchedulerConfig {
             batch_seconds: 0.25,
             max_batch: 64,
             in_flight_per_slot: 128,
+            audit_rate: DEFAULT_AUDIT_RATE,
         }
     }
 }
@@ -65,6 +89,34 @@ struct Batch {
     end: usize,
     attempt: u32,
     failed_on: BTreeSet<u64>,
+    /// For an audit (one genome): the worker names that may not take it.
+    audit: Option<BTreeSet<String>>,
+}
+
+impl Batch {
+    fn work(start: usize, end: usize) -> Batch {
+        Batch {
+            start,
+            end,
+            attempt: 0,
+            failed_on: BTreeSet::new(),
+            audit: None,
+        }
+    }
+
+    fn takes(&self, name: &str) -> bool {
+        self.audit.as_ref().is_none_or(|x| !x.contains(name))
+    }
+}
+
+/// One sampled genome of a generation: the accepted evaluation, and an
+/// auditor's when it differed (then a referee decides).
+#[derive(Debug, Clone)]
+struct Sample {
+    index: usize,
+    first: Option<(String, Vec<u8>)>,
+    second: Option<(String, Vec<u8>)>,
+    done: bool,
 }
 
 #[derive(Debug)]
@@ -120,6 +172,12 @@ pub struct RunSlot {
     results: Vec<Option<EvalResult>>,
     received: usize,
     queue: VecDeque<Batch>,
+    /// The name of the worker that gave each accepted result.
+    by: Vec<Option<String>>,
+    /// This generation's audit sample, ascending index.
+    samples: Vec<Sample>,
+    /// Audits still open; None until every result is in.
+    audits_open: Option<usize>,
 }
 
 impl RunSlot {
@@ -147,6 +205,28 @@ pub struct Counters {
     /// Evaluations that arrived for a genome already evaluated (never
     /// expected: a requeued batch's old lease is no longer live).
     pub duplicate_evaluations: u64,
+    /// Audits sent to a second worker.
+    pub audits_sent: u64,
+    /// Audits whose evaluation equalled the first.
+    pub audits_agreed: u64,
+    /// Audits whose evaluation differed (a referee was asked).
+    pub audits_disagreed: u64,
+    /// Audits skipped: no worker of another name was connected.
+    pub audits_skipped: u64,
+    /// Worker names quarantined.
+    pub quarantines: u64,
+    /// Results of quarantined workers evaluated again.
+    pub reevaluations: u64,
+}
+
+/// A quarantined worker name: why, and the runs and generations not yet
+/// applied whose results from it were evaluated again.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Quarantine {
+    /// The worker name.
+    pub name: String,
+    /// What its evaluation disagreed on.
+    pub reason: String,
 }
 
 /// What became of a Result.
@@ -173,6 +253,10 @@ pub struct Scheduler {
     next_lease: u64,
     next_worker: u64,
     cursor: Option<u64>,
+    /// Worker names that get no work, with why.
+    quarantined: BTreeMap<String, Quarantine>,
+    /// Quarantines not yet reported to the caller.
+    new_quarantines: Vec<Quarantine>,
     /// Counters.
     pub counters: Counters,
 }
@@ -202,9 +286,12 @@ impl Scheduler {
             results: Vec::new(),
             received: 0,
             queue: VecDeque::new(),
+            by: Vec::new(),
+            samples: Vec::new(),
+            audits_open: None,
         };
         let genomes = Self::wire_pending(&run);
-        Self::prepare(&mut slot, run, genomes);
+        Self::prepare(&mut slot, run, genomes, self.config.audit_rate);
         self.runs.insert(id, slot);
     }
 
@@ -218,18 +305,24 @@ impl Scheduler {
             .collect()
     }
 
-    fn prepare(slot: &mut RunSlot, run: Run, genomes: Vec<prost::bytes::Bytes>) {
+    fn prepare(slot: &mut RunSlot, run: Run, genomes: Vec<prost::bytes::Bytes>, rate: f64) {
         slot.genomes = genomes;
         let n = slot.genomes.len();
         slot.generation = run.generation() + 1;
         slot.results = vec![None; n];
         slot.received = 0;
-        slot.queue = VecDeque::from([Batch {
-            start: 0,
-            end: n,
-            attempt: 0,
-            failed_on: BTreeSet::new(),
-        }]);
+        slot.queue = VecDeque::from([Batch::work(0, n)]);
+        slot.by = vec![None; n];
+        slot.samples = audit_sample(slot.id, slot.generation, n, rate)
+            .into_iter()
+            .map(|index| Sample {
+                index,
+                first: None,
+                second: None,
+                done: false,
+            })
+            .collect();
+        slot.audits_open = None;
         slot.run = Some(run);
     }
 
@@ -272,6 +365,22 @@ impl Scheduler {
         if let Some(s) = self.runs.get_mut(&id) {
             s.paused = Some(reason);
         }
+    }
+
+    /// Quarantined worker names, with why.
+    pub fn quarantined(&self) -> impl Iterator<Item = &Quarantine> {
+        self.quarantined.values()
+    }
+
+    /// Quarantines decided since the last call (the caller logs them).
+    pub fn take_quarantines(&mut self) -> Vec<Quarantine> {
+        std::mem::take(&mut self.new_quarantines)
+    }
+
+    /// Lets a quarantined worker name have work again; false if it was not
+    /// quarantined.
+    pub fn release(&mut self, name: &str) -> bool {
+        self.quarantined.remove(name).is_some()
     }
 
     /// Resumes a paused run: failure counts start afresh.
@@ -428,19 +537,23 @@ impl Scheduler {
         let mut issued = 0;
         let worker_ids: Vec<u64> = self.workers.keys().copied().collect();
         for wid in worker_ids {
+            if self.quarantined.contains_key(&self.workers[&wid].name) {
+                continue;
+            }
             loop {
                 let w = &self.workers[&wid];
                 let capacity = w.slots * self.config.in_flight_per_slot;
                 if w.in_flight >= capacity {
                     break;
                 }
-                let Some(run_id) = self.next_run_with_work() else {
-                    return issued;
+                let name = w.name.clone();
+                let Some((run_id, at)) = self.next_run_with_work(&name) else {
+                    break;
                 };
                 let slot = self.runs.get_mut(&run_id).expect("run with work");
-                let front = slot.queue.pop_front().expect("queued work");
+                let front = slot.queue.remove(at).expect("queued work");
                 let w = &self.workers[&wid];
-                let size = if front.failed_on.is_empty() {
+                let size = if front.failed_on.is_empty() && front.audit.is_none() {
                     self.batch_size(w, front.end - front.start)
                 } else {
                     front.end - front.start
@@ -505,17 +618,24 @@ impl Scheduler {
         issued
     }
 
-    fn next_run_with_work(&mut self) -> Option<u64> {
-        let ready = |s: &RunSlot| s.run.is_some() && s.paused.is_none() && !s.queue.is_empty();
+    /// The next run, round robin, with a batch the worker `name` may take,
+    /// and that batch's place in the run's queue.
+    fn next_run_with_work(&mut self, name: &str) -> Option<(u64, usize)> {
+        let ready = |s: &RunSlot| s.run.is_some() && s.paused.is_none();
         let after = self.cursor.map_or(0, |c| c + 1);
         let pick = self
             .runs
             .range(after..)
             .chain(self.runs.range(..after))
-            .find(|(_, s)| ready(s))
-            .map(|(&id, _)| id);
-        if pick.is_some() {
-            self.cursor = pick;
+            .filter(|(_, s)| ready(s))
+            .find_map(|(&id, s)| {
+                s.queue
+                    .iter()
+                    .position(|b| b.takes(name))
+                    .map(|at| (id, at))
+            });
+        if let Some((id, _)) = pick {
+            self.cursor = Some(id);
         }
         pick
     }
@@ -572,6 +692,7 @@ impl Scheduler {
         w.in_flight -= n;
         w.leases.remove(&r.lease_id);
         w.evaluations += n as u64;
+        let name = w.name.clone();
         let secs = if r.busy_micros > 0 {
             r.busy_micros as f64 / 1e6
         } else {
@@ -586,6 +707,11 @@ impl Scheduler {
         // evaluation and the return trip).
         metrics::histogram!("mbh_lease_rtt_seconds")
             .record(now.duration_since(l.issued).as_secs_f64());
+        if l.batch.audit.is_some() {
+            let e = r.evaluations.into_iter().next().and_then(|g| g.evaluation);
+            let bytes = e.map(|e| e.encode_to_vec()).unwrap_or_default();
+            return self.audit_result(l.run, l.batch.start, name, bytes);
+        }
         let slot = self.runs.get_mut(&l.run).expect("lease run");
         for (i, g) in r.evaluations.into_iter().enumerate() {
             let e = g.evaluation.expect("checked above");
@@ -596,16 +722,269 @@ impl Scheduler {
             } else {
                 self.counters.duplicate_evaluations += 1;
             }
+            if let Ok(j) = slot.samples.binary_search_by_key(&k, |x| x.index) {
+                slot.samples[j].first = Some((name.clone(), e.encode_to_vec()));
+            }
+            slot.by[k] = Some(name.clone());
             slot.results[k] = Some(EvalResult {
                 fitness: e.fitness,
                 brain_steps: e.brain_steps.into_iter().map(|b| b.steps).collect(),
             });
         }
         if slot.received == slot.results.len() {
-            ResultOutcome::Completed(l.run)
+            self.start_audits(l.run)
         } else {
             ResultOutcome::Accepted
         }
+    }
+
+    /// Whether a worker that is not `excluded` by name (and not
+    /// quarantined) is connected.
+    fn auditor_connected(&self, excluded: &BTreeSet<String>) -> bool {
+        self.workers
+            .values()
+            .any(|w| !excluded.contains(&w.name) && !self.quarantined.contains_key(&w.name))
+    }
+
+    /// Every result of a run's generation is in: queue its audits (those
+    /// with no worker of another name connected are skipped). Completed when
+    /// none is open.
+    fn start_audits(&mut self, run: u64) -> ResultOutcome {
+        let Some(slot) = self.runs.get(&run) else {
+            return ResultOutcome::Accepted;
+        };
+        let mut queue = Vec::new();
+        let mut skipped = Vec::new();
+        for (j, x) in slot.samples.iter().enumerate() {
+            if x.done {
+                continue;
+            }
+            let Some((first, _)) = &x.first else {
+                continue;
+            };
+            let exclude = BTreeSet::from([first.clone()]);
+            if self.auditor_connected(&exclude) {
+                queue.push((x.index, exclude));
+            } else {
+                skipped.push(j);
+            }
+        }
+        self.counters.audits_skipped += skipped.len() as u64;
+        self.counters.audits_sent += queue.len() as u64;
+        let slot = self.runs.get_mut(&run).expect("run");
+        for j in skipped {
+            slot.samples[j].done = true;
+        }
+        slot.audits_open = Some(queue.len());
+        for (k, exclude) in queue {
+            slot.queue.push_back(Batch {
+                audit: Some(exclude),
+                ..Batch::work(k, k + 1)
+            });
+        }
+        if queue_is_settled(slot) {
+            ResultOutcome::Completed(run)
+        } else {
+            ResultOutcome::Accepted
+        }
+    }
+
+    /// An audit's or a referee's evaluation of genome `k` of `run`.
+    fn audit_result(&mut self, run: u64, k: usize, name: String, bytes: Vec<u8>) -> ResultOutcome {
+        let Some(slot) = self.runs.get_mut(&run) else {
+            return ResultOutcome::Accepted;
+        };
+        let Ok(j) = slot.samples.binary_search_by_key(&k, |x| x.index) else {
+            return ResultOutcome::Accepted;
+        };
+        let generation = slot.generation;
+        let x = &mut slot.samples[j];
+        let (Some((first, original)), false) = (x.first.clone(), x.done) else {
+            return ResultOutcome::Accepted;
+        };
+        let verdict = match &x.second {
+            None if bytes == original => {
+                self.counters.audits_agreed += 1;
+                None
+            }
+            None => {
+                // A referee of a third name decides.
+                self.counters.audits_disagreed += 1;
+                x.second = Some((name.clone(), bytes));
+                slot.queue.push_back(Batch {
+                    audit: Some(BTreeSet::from([first, name])),
+                    ..Batch::work(k, k + 1)
+                });
+                return ResultOutcome::Accepted;
+            }
+            Some((second, theirs)) => {
+                if bytes == original {
+                    Some(second.clone())
+                } else if bytes == *theirs {
+                    Some(first.clone())
+                } else {
+                    let reason = format!(
+                        "three workers ({first}, {second}, {name}) disagree on genome {k} of generation {generation}"
+                    );
+                    self.pause(run, reason);
+                    return ResultOutcome::Accepted;
+                }
+            }
+        };
+        x.done = true;
+        if let Some(open) = slot.audits_open.as_mut() {
+            *open = open.saturating_sub(1);
+        }
+        if let Some(bad) = verdict {
+            let reason = format!(
+                "its evaluation of genome {k} of run {run}, generation {generation}, differed from two other workers'"
+            );
+            self.quarantine(&bad, reason);
+        }
+        match self.runs.get(&run) {
+            Some(slot) if queue_is_settled(slot) => ResultOutcome::Completed(run),
+            _ => ResultOutcome::Accepted,
+        }
+    }
+
+    /// Quarantines a worker name: its leases are revoked and requeued, and
+    /// every result it gave to a generation not yet applied is evaluated
+    /// again (the generation's audits start over once they are back).
+    pub fn quarantine(&mut self, name: &str, reason: String) {
+        if self.quarantined.contains_key(name) {
+            // Decided again by another of its audits: its work is already
+            // being redone.
+            return;
+        }
+        let q = Quarantine {
+            name: name.to_string(),
+            reason,
+        };
+        self.counters.quarantines += 1;
+        self.quarantined.insert(name.to_string(), q.clone());
+        self.new_quarantines.push(q);
+        let leases: Vec<u64> = self
+            .workers
+            .values()
+            .filter(|w| w.name == name)
+            .flat_map(|w| w.leases.iter().copied())
+            .collect();
+        for lease_id in leases {
+            if let Some(l) = self.leases.get(&lease_id)
+                && let Some(w) = self.workers.get(&l.worker)
+            {
+                let _ = w
+                    .outbox
+                    .try_send(Ok(master_message(encoded::Body::Revoke(v1::Revoke {
+                        lease_id,
+                    }))));
+            }
+            self.requeue(lease_id, None);
+        }
+        let mut redone = 0;
+        let mut restart = Vec::new();
+        for slot in self.runs.values_mut().filter(|s| s.run.is_some()) {
+            let mut k = 0;
+            let mut touched = false;
+            while k < slot.by.len() {
+                if slot.by[k].as_deref() != Some(name) {
+                    k += 1;
+                    continue;
+                }
+                let start = k;
+                while k < slot.by.len() && slot.by[k].as_deref() == Some(name) {
+                    slot.by[k] = None;
+                    if slot.results[k].take().is_some() {
+                        slot.received -= 1;
+                        redone += 1;
+                    }
+                    k += 1;
+                }
+                slot.queue.push_front(Batch::work(start, k));
+                touched = true;
+            }
+            if touched {
+                // Its audits start over when every result is back in.
+                slot.queue.retain(|b| b.audit.is_none());
+                slot.audits_open = None;
+                for x in slot.samples.iter_mut() {
+                    if x.first.as_ref().is_some_and(|(n, _)| n == name) {
+                        x.first = None;
+                    }
+                    x.second = None;
+                    x.done = false;
+                }
+                restart.push(slot.id);
+            }
+        }
+        self.counters.reevaluations += redone;
+        // Live audits of the restarted generations are void.
+        let void: Vec<u64> = self
+            .leases
+            .iter()
+            .filter(|(_, l)| l.batch.audit.is_some() && restart.contains(&l.run))
+            .map(|(&id, _)| id)
+            .collect();
+        for lease_id in void {
+            if let Some(l) = self.leases.remove(&lease_id)
+                && let Some(w) = self.workers.get_mut(&l.worker)
+            {
+                w.in_flight -= l.batch.end - l.batch.start;
+                w.leases.remove(&lease_id);
+                let _ = w
+                    .outbox
+                    .try_send(Ok(master_message(encoded::Body::Revoke(v1::Revoke {
+                        lease_id,
+                    }))));
+            }
+        }
+    }
+
+    /// Skips the queued audits that no connected worker may take (the only
+    /// workers of another name left); returns the runs whose generation that
+    /// completed. Called on the service's tick.
+    pub fn settle_audits(&mut self) -> Vec<u64> {
+        let mut completed = Vec::new();
+        let ids: Vec<u64> = self.runs.keys().copied().collect();
+        for id in ids {
+            let slot = &self.runs[&id];
+            if slot.audits_open.is_none_or(|n| n == 0) || slot.run.is_none() {
+                continue;
+            }
+            let stranded: Vec<usize> = slot
+                .queue
+                .iter()
+                .filter_map(|b| {
+                    let ex = b.audit.as_ref()?;
+                    // A referee's batch waits: two names disagree.
+                    let j = slot
+                        .samples
+                        .binary_search_by_key(&b.start, |x| x.index)
+                        .ok()?;
+                    (slot.samples[j].second.is_none() && !self.auditor_connected(ex))
+                        .then_some(b.start)
+                })
+                .collect();
+            if stranded.is_empty() {
+                continue;
+            }
+            let slot = self.runs.get_mut(&id).expect("run");
+            slot.queue
+                .retain(|b| b.audit.is_none() || !stranded.contains(&b.start));
+            for k in &stranded {
+                if let Ok(j) = slot.samples.binary_search_by_key(k, |x| x.index) {
+                    slot.samples[j].done = true;
+                }
+            }
+            if let Some(open) = slot.audits_open.as_mut() {
+                *open = open.saturating_sub(stranded.len());
+            }
+            self.counters.audits_skipped += stranded.len() as u64;
+            if queue_is_settled(slot) {
+                completed.push(id);
+            }
+        }
+        completed
     }
 
     /// A worker's Reject: the batch is requeued and counts as failed on it.
@@ -631,7 +1010,7 @@ impl Scheduler {
     /// Takes a completed generation's run and results (in genome order) to apply them.
     pub fn take_completed(&mut self, id: u64) -> Option<(Run, Vec<EvalResult>)> {
         let slot = self.runs.get_mut(&id)?;
-        if slot.received != slot.results.len() {
+        if !queue_is_settled(slot) {
             return None;
         }
         let run = slot.run.take()?;
@@ -648,8 +1027,9 @@ impl Scheduler {
     /// Puts a run back with its next generation pending; `genomes` is
     /// [`Scheduler::wire_pending`] of it.
     pub fn install(&mut self, id: u64, run: Run, genomes: Vec<prost::bytes::Bytes>) {
+        let rate = self.config.audit_rate;
         if let Some(slot) = self.runs.get_mut(&id) {
-            Self::prepare(slot, run, genomes);
+            Self::prepare(slot, run, genomes, rate);
         }
     }
 
@@ -674,6 +1054,28 @@ impl Scheduler {
                 }))));
         }
     }
+}
+
+/// Whether a slot's generation is complete: every result in and every
+/// audit settled.
+fn queue_is_settled(slot: &RunSlot) -> bool {
+    slot.received == slot.results.len() && slot.audits_open == Some(0)
+}
+
+/// The genome indices of a generation that are audited: each with
+/// probability `rate`, from a splitmix64 stream of the run and generation
+/// (the scheduler's own: a run's generator never sees it).
+fn audit_sample(run: u64, generation: u32, n: usize, rate: f64) -> Vec<usize> {
+    if rate.is_nan() || rate <= 0.0 {
+        return Vec::new();
+    }
+    let seed = splitmix64(AUDIT_SALT ^ splitmix64(run) ^ u64::from(generation).rotate_left(32));
+    (0..n)
+        .filter(|&k| {
+            let u = (splitmix64(seed.wrapping_add(k as u64)) >> 11) as f64 / (1u64 << 53) as f64;
+            u < rate
+        })
+        .collect()
 }
 
 fn master_message(body: encoded::Body) -> encoded::MasterMessage {
@@ -1012,5 +1414,240 @@ mod tests {
             sizes.iter().all(|&n| n <= 2) && sizes.contains(&2),
             "{sizes:?}"
         );
+    }
+
+    /// An evaluation that depends on the genome only (what an honest
+    /// worker computes), or with its last fitness bit flipped (a liar).
+    fn evaluate(genome: &[u8], liar: bool) -> v1::Evaluation {
+        let h = genome.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| {
+            (h ^ u64::from(b)).wrapping_mul(0x100_0000_01b3)
+        });
+        let fitness = 0.5 + (h >> 12) as f64 / (1u64 << 53) as f64;
+        v1::Evaluation {
+            fitness: if liar {
+                f64::from_bits(fitness.to_bits() ^ 1)
+            } else {
+                fitness
+            },
+            brain_steps: vec![v1::BrainSteps { steps: vec![450] }],
+            robot_steps: 450,
+            ..Default::default()
+        }
+    }
+
+    fn answer_by_genome(a: &encoded::Assign, liar: bool) -> v1::Result {
+        v1::Result {
+            lease_id: a.lease_id,
+            attempt: a.attempt,
+            evaluations: a
+                .genomes
+                .iter()
+                .enumerate()
+                .map(|(i, g)| v1::GenomeResult {
+                    index: i as u32,
+                    evaluation: Some(evaluate(g, liar)),
+                })
+                .collect(),
+            busy_micros: 1000,
+        }
+    }
+
+    /// A scheduler auditing every genome, with run 1 added.
+    fn auditing() -> Scheduler {
+        let mut s = Scheduler::new(SchedulerConfig {
+            heartbeat: Duration::from_secs(1),
+            min_deadline: Duration::from_secs(30),
+            audit_rate: 1.0,
+            ..SchedulerConfig::default()
+        });
+        s.add_run(1, run(), ProfileKind::Corrected);
+        s
+    }
+
+    struct TestWorker {
+        id: u64,
+        name: &'static str,
+        inbox: Inbox,
+        liar: bool,
+        /// Genomes this worker was given, by content.
+        seen: Vec<prost::bytes::Bytes>,
+    }
+
+    fn join(s: &mut Scheduler, name: &'static str, liar: bool, now: Instant) -> TestWorker {
+        let (tx, inbox) = mpsc::channel(1024);
+        let id = s.connect(name.into(), 2, "test".into(), tx, now);
+        TestWorker {
+            id,
+            name,
+            inbox,
+            liar,
+            seen: Vec::new(),
+        }
+    }
+
+    /// Pumps and answers every lease until run 1's generation completes;
+    /// returns how many rounds that took (None: it never did).
+    fn drive(s: &mut Scheduler, workers: &mut [TestWorker], now: Instant) -> Option<usize> {
+        for round in 0..50 {
+            s.pump(now);
+            let mut done = false;
+            for w in workers.iter_mut() {
+                for a in assigns(&mut w.inbox) {
+                    w.seen.extend(a.genomes.iter().cloned());
+                    if s.result(w.id, answer_by_genome(&a, w.liar), now)
+                        == ResultOutcome::Completed(1)
+                    {
+                        done = true;
+                    }
+                }
+            }
+            if done {
+                return Some(round);
+            }
+        }
+        None
+    }
+
+    #[test]
+    fn audits_go_to_a_worker_of_another_name_and_agreeing_ones_complete_the_generation() {
+        let now = Instant::now();
+        let mut s = auditing();
+        let mut ws = vec![join(&mut s, "a", false, now), join(&mut s, "b", false, now)];
+        assert!(drive(&mut s, &mut ws, now).is_some());
+        // Every genome was evaluated twice, once by each name.
+        let genomes = s.run(1).unwrap().genomes.clone();
+        for g in &genomes {
+            let by: Vec<&str> = ws
+                .iter()
+                .filter(|w| w.seen.contains(g))
+                .map(|w| w.name)
+                .collect();
+            assert_eq!(by, ["a", "b"], "each genome on both workers");
+        }
+        assert_eq!(s.counters.audits_sent, POPULATION as u64);
+        assert_eq!(s.counters.audits_agreed, POPULATION as u64);
+        assert_eq!(s.counters.quarantines, 0);
+        let (_, results) = s.take_completed(1).expect("complete");
+        for (g, r) in genomes.iter().zip(&results) {
+            assert_eq!(r.fitness.to_bits(), evaluate(g, false).fitness.to_bits());
+        }
+    }
+
+    #[test]
+    fn a_worker_that_computes_wrong_bits_is_quarantined_and_its_results_are_evaluated_again() {
+        let now = Instant::now();
+        let mut s = auditing();
+        let mut ws = vec![
+            join(&mut s, "liar", true, now),
+            join(&mut s, "b", false, now),
+            join(&mut s, "c", false, now),
+        ];
+        assert!(
+            drive(&mut s, &mut ws, now).is_some(),
+            "the generation completes"
+        );
+        let q: Vec<&str> = s.quarantined().map(|q| q.name.as_str()).collect();
+        assert_eq!(q, ["liar"]);
+        assert_eq!(s.take_quarantines().len(), 1);
+        assert!(s.counters.audits_disagreed >= 1 && s.counters.reevaluations >= 1);
+        let genomes = s.run(1).unwrap().genomes.clone();
+        let (run, results) = s.take_completed(1).expect("complete");
+        for (g, r) in genomes.iter().zip(&results) {
+            assert_eq!(
+                r.fitness.to_bits(),
+                evaluate(g, false).fitness.to_bits(),
+                "only honest bits are applied"
+            );
+        }
+        // Quarantined: no more work until released.
+        let next = Scheduler::wire_pending(&run);
+        s.install(1, run, next);
+        let before = ws[0].seen.len();
+        s.pump(now);
+        assert!(
+            assigns(&mut ws[0].inbox).is_empty(),
+            "no lease for a quarantined name"
+        );
+        assert_eq!(ws[0].seen.len(), before);
+        assert!(s.release("liar"));
+        assert!(!s.release("liar"));
+        for a in assigns(&mut ws[1].inbox)
+            .into_iter()
+            .chain(assigns(&mut ws[2].inbox))
+        {
+            s.result(
+                if a.lease_id % 2 == 0 {
+                    ws[1].id
+                } else {
+                    ws[2].id
+                },
+                answer_by_genome(&a, false),
+                now,
+            );
+        }
+    }
+
+    #[test]
+    fn with_one_worker_name_audits_are_skipped_and_counted() {
+        let now = Instant::now();
+        let mut s = auditing();
+        let mut ws = vec![join(&mut s, "only", false, now)];
+        assert_eq!(
+            drive(&mut s, &mut ws, now),
+            Some(0),
+            "complete without audits"
+        );
+        assert_eq!(s.counters.audits_skipped, POPULATION as u64);
+        assert_eq!(s.counters.audits_sent, 0);
+    }
+
+    #[test]
+    fn an_audit_whose_auditor_leaves_is_skipped_on_the_tick() {
+        let now = Instant::now();
+        let mut s = auditing();
+        let mut a = join(&mut s, "a", false, now);
+        let mut b = join(&mut s, "b", false, now);
+        // Every genome evaluated once; the audits are queued, not yet leased.
+        s.pump(now);
+        for w in [&mut a, &mut b] {
+            for x in assigns(&mut w.inbox) {
+                assert_eq!(
+                    s.result(w.id, answer_by_genome(&x, false), now),
+                    ResultOutcome::Accepted
+                );
+            }
+        }
+        // b leaves: what a evaluated has no auditor of another name left.
+        s.disconnect(b.id);
+        assert!(s.settle_audits().is_empty() || s.counters.audits_skipped > 0);
+        let skipped = s.counters.audits_skipped;
+        assert!(skipped > 0, "a's genomes' audits are skipped");
+        // a still audits what b evaluated (if b evaluated anything).
+        let mut done = s.run(1).is_some_and(queue_is_settled);
+        for _ in 0..10 {
+            s.pump(now);
+            for x in assigns(&mut a.inbox) {
+                done |=
+                    s.result(a.id, answer_by_genome(&x, false), now) == ResultOutcome::Completed(1);
+            }
+        }
+        assert!(
+            done,
+            "the generation completes without the departed auditor"
+        );
+        assert_eq!(skipped + s.counters.audits_agreed, POPULATION as u64);
+        assert!(s.take_completed(1).is_some());
+    }
+
+    #[test]
+    fn the_audit_sample_is_the_rate_on_average_and_its_own_stream() {
+        let n = 300;
+        let total: usize = (1..=200).map(|g| audit_sample(7, g, n, 0.01).len()).sum();
+        let mean = total as f64 / 200.0;
+        assert!((mean - 3.0).abs() < 0.6, "mean sample {mean} of 300 at 1%");
+        assert_eq!(audit_sample(7, 5, n, 0.01), audit_sample(7, 5, n, 0.01));
+        assert_ne!(audit_sample(7, 5, n, 0.5), audit_sample(8, 5, n, 0.5));
+        assert!(audit_sample(7, 5, n, 0.0).is_empty());
+        assert_eq!(audit_sample(7, 5, n, 1.0).len(), n);
     }
 }

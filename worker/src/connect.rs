@@ -23,6 +23,27 @@ use tokio_stream::StreamExt;
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Code, Request};
 
+/// Fault injection for the audit tests (never set in normal use): with
+/// `N`, the last bit of the fitness of every N-th evaluation this process
+/// sends is flipped (1: every one). The fingerprint at Hello is computed
+/// apart and stays right, as a worker gone wrong after starting would.
+pub const FAULT_FLIP_FITNESS_ENV: &str = "MBH_FAULT_FLIP_FITNESS";
+
+/// Evaluations sent, for [`FAULT_FLIP_FITNESS_ENV`].
+static SENT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+
+/// Applies [`FAULT_FLIP_FITNESS_ENV`] to an evaluation about to be sent.
+fn fault(every: Option<u64>, e: Option<v1::Evaluation>) -> Option<v1::Evaluation> {
+    let (Some(n), Some(mut e)) = (every, e.clone()) else {
+        return e;
+    };
+    let k = SENT.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+    if k.is_multiple_of(n) {
+        e.fitness = f64::from_bits(e.fitness.to_bits() ^ 1);
+    }
+    Some(e)
+}
+
 /// How a worker connects.
 #[derive(Debug, Clone)]
 pub struct ConnectOptions {
@@ -270,6 +291,16 @@ async fn session(
         welcome.heartbeat_ms.clamp(100, 60_000) as u64,
     ));
     let mut leases: HashMap<u64, LeaseWork> = HashMap::new();
+    let flip: Option<u64> = std::env::var(FAULT_FLIP_FITNESS_ENV)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .filter(|&n| n > 0);
+    if let Some(n) = flip {
+        tracing::warn!(
+            every = n,
+            "fault injection: flipping the last fitness bit of every {n}-th evaluation sent"
+        );
+    }
     // Draining: take no new leases, finish the live ones. A drain asked by
     // the master (it is shutting down) ends the session and reconnects; one
     // asked by this process (SIGTERM) ends the worker.
@@ -336,7 +367,7 @@ async fn session(
                                 .results
                                 .into_iter()
                                 .enumerate()
-                                .map(|(i, e)| v1::GenomeResult { index: i as u32, evaluation: e })
+                                .map(|(i, e)| v1::GenomeResult { index: i as u32, evaluation: fault(flip, e) })
                                 .collect(),
                             busy_micros: work.micros,
                         }),

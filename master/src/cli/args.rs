@@ -88,8 +88,15 @@ pub(crate) enum Command {
         #[command(flatten)]
         client: ClientArgs,
     },
-    /// List connected workers.
+    /// List connected workers, and the quarantined worker names.
     Workers {
+        #[command(flatten)]
+        client: ClientArgs,
+    },
+    /// Let a worker name that an audit quarantined have work again.
+    Release {
+        /// The worker name (as `master workers` lists it).
+        name: String,
         #[command(flatten)]
         client: ClientArgs,
     },
@@ -171,6 +178,11 @@ pub(crate) struct ServeArgs {
     /// it only where the network, not the master's CPU, is the limit.
     #[arg(long, value_enum, default_value_t = WorkCompression::None)]
     pub(crate) work_compression: WorkCompression,
+    /// Share of each generation's genomes evaluated again by a worker of
+    /// another name and compared bit for bit; 0 turns audits off
+    /// (docs/reliability.md).
+    #[arg(long, default_value_t = master::scheduler::DEFAULT_AUDIT_RATE)]
+    pub(crate) audit_rate: f64,
 }
 
 /// Run an experiment on this machine: a loopback master and local workers.

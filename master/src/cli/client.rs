@@ -126,15 +126,31 @@ fn print_status(
     Ok(())
 }
 
-/// Lists the connected workers.
+/// Lets a quarantined worker name have work again.
+pub(super) async fn release(name: &str, c: &ClientArgs) -> anyhow::Result<()> {
+    let released = connect(c)
+        .await?
+        .release_worker(v1::ReleaseWorkerRequest { name: name.into() })
+        .await
+        .map_err(client::ClientError::from)?
+        .into_inner()
+        .released;
+    if !released {
+        anyhow::bail!("worker {name:?} is not quarantined (`master workers` lists those that are)");
+    }
+    outln!("worker {name:?} released: it gets work again")?;
+    Ok(())
+}
+
+/// Lists the connected workers, then the quarantined names.
 pub(super) async fn workers(c: &ClientArgs) -> anyhow::Result<()> {
-    let workers = connect(c)
+    let answer = connect(c)
         .await?
         .list_workers(v1::ListWorkersRequest {})
         .await
         .map_err(client::ClientError::from)?
-        .into_inner()
-        .workers;
+        .into_inner();
+    let (workers, quarantined) = (answer.workers, answer.quarantined);
     outln!(
         "{:>6} {:<24} {:>5} {:>7} {:>12} {:>10}",
         "id",
@@ -153,6 +169,14 @@ pub(super) async fn workers(c: &ClientArgs) -> anyhow::Result<()> {
             w.live_leases,
             w.evaluations,
             w.evaluations_per_second
+        )?;
+    }
+    for q in quarantined {
+        outln!(
+            "quarantined: {} ({}); `master release {}` lets it work again",
+            q.name,
+            q.reason,
+            q.name
         )?;
     }
     Ok(())

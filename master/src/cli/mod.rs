@@ -24,6 +24,7 @@ pub(crate) async fn main(cli: Cli) -> anyhow::Result<()> {
         Command::Status { run, client } => client::status(run, &client).await,
         Command::Watch { run, client } => client::watch(run, &client).await,
         Command::Cancel { run, client } => client::cancel(run, &client).await,
+        Command::Release { name, client } => client::release(&name, &client).await,
         Command::Resume { run, client } => client::resume(run, &client).await,
         Command::Workers { client } => client::workers(&client).await,
         Command::Health { client } => client::health(&client).await,

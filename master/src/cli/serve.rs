@@ -19,6 +19,12 @@ pub(super) async fn serve(a: ServeArgs, log: LogFormat) -> anyhow::Result<()> {
     if a.heartbeat_ms == 0 {
         bail!("--heartbeat-ms must be at least 1");
     }
+    if !(0.0..=1.0).contains(&a.audit_rate) {
+        bail!(
+            "--audit-rate must be a share from 0 to 1, not {}",
+            a.audit_rate
+        );
+    }
     let opts = ServeOptions {
         db: a.db.clone(),
         token,
@@ -27,6 +33,7 @@ pub(super) async fn serve(a: ServeArgs, log: LogFormat) -> anyhow::Result<()> {
         scheduler: SchedulerConfig {
             heartbeat: Duration::from_millis(a.heartbeat_ms),
             min_deadline: Duration::from_secs(a.lease_min_secs),
+            audit_rate: a.audit_rate,
             ..SchedulerConfig::default()
         },
         snapshots: SnapshotPolicy {

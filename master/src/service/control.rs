@@ -398,6 +398,38 @@ impl v1::control_server::Control for ControlService {
             .workers()
             .map(|w| worker_to_wire(w, s.worker_leases(w.id)))
             .collect();
-        Ok(Response::new(v1::ListWorkersResponse { workers }))
+        let quarantined = s
+            .quarantined()
+            .map(|q| v1::QuarantinedWorker {
+                name: q.name.clone(),
+                reason: q.reason.clone(),
+            })
+            .collect();
+        Ok(Response::new(v1::ListWorkersResponse {
+            workers,
+            quarantined,
+        }))
+    }
+
+    async fn release_worker(
+        &self,
+        req: Request<v1::ReleaseWorkerRequest>,
+    ) -> Result<Response<v1::ReleaseWorkerResponse>, Status> {
+        self.auth(&req)?;
+        let name = &req.get_ref().name;
+        if name.is_empty() {
+            return Err(Status::invalid_argument("name must be set"));
+        }
+        let released = self
+            .master
+            .sched
+            .lock()
+            .expect("scheduler lock")
+            .release(name);
+        if released {
+            tracing::warn!(worker = %name, "quarantined worker released by an operator");
+            self.master.pump();
+        }
+        Ok(Response::new(v1::ReleaseWorkerResponse { released }))
     }
 }

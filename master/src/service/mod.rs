@@ -585,6 +585,17 @@ impl Master {
                 "worker silent for too long; its leases were requeued"
             );
         }
+        // Audits whose only possible auditors left: skipped, and the
+        // generations they held back are applied.
+        let settled = s.settle_audits();
+        for q in s.take_quarantines() {
+            tracing::error!(
+                worker = %q.name,
+                reason = %q.reason,
+                "worker quarantined: no more work until `master release`; its results for \
+                 generations not yet applied are evaluated again"
+            );
+        }
         // Pauses decided by the scheduler (failures on 3 workers) are stored here.
         let paused: Vec<(u64, String)> = s
             .run_ids()
@@ -596,6 +607,9 @@ impl Master {
         }
         crate::metrics::record(&s);
         drop(s);
+        for run in settled {
+            self.advance(run);
+        }
         for (id, reason) in paused {
             if let Ok(row) = self.store.run(id)
                 && row.state == RunState::Running

@@ -1,0 +1,114 @@
+//! Audited evaluations with real processes: a worker that computes wrong
+//! bits (the worker's `MBH_FAULT_FLIP_FITNESS` switch flips the last bit
+//! of the fitness it sends; its Hello fingerprint stays right) is caught by
+//! the audits, quarantined, and the run's history equals the undisturbed
+//! standalone run's.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use e2e::*;
+
+fn experiment(dir: &TempDir, generations: u32) -> PathBuf {
+    let p = dir.join("audits.toml");
+    std::fs::write(
+        &p,
+        format!(
+            "name = \"audits\"\nseed = 31\ndomains = [\"dual_task\"]\nmethods = [\"2M\"]\nruns = 1\n\
+             generations = {generations}\npopulation = 60\n"
+        ),
+    )
+    .unwrap();
+    p
+}
+
+#[test]
+fn a_worker_that_flips_every_fitness_bit_is_caught_in_the_first_generation() {
+    let dir = TempDir::new("audits-every");
+    let toml = experiment(&dir, 12);
+    let reference = standalone_history(&dir, &toml, 2);
+    let (port, metrics) = (free_port(), free_port());
+    let db = dir.join("served.sqlite");
+    let metrics_addr = format!("127.0.0.1:{metrics}");
+    let _m = start_master(
+        &dir,
+        port,
+        &db,
+        &["--audit-rate", "0.2", "--metrics", &metrics_addr],
+        "master.log",
+    );
+    let url = format!("http://127.0.0.1:{port}");
+    let _liar = Proc::start_env(
+        "worker",
+        &["connect", &url, "--slots", "1", "--name", "liar"],
+        &dir.join("liar.log"),
+        &[("MBH_FAULT_FLIP_FITNESS", "1")],
+    );
+    let at = url.as_str();
+    let workers = |n: usize| {
+        move || {
+            let o = run("master", &["workers", "--addr", at]);
+            String::from_utf8_lossy(&o.stdout).lines().count() > n
+        }
+    };
+    // The liar first: the scheduler fills the first worker's pipeline first,
+    // so it evaluates most of the first generation.
+    wait_until(Duration::from_secs(30), "the liar", workers(1));
+    let _honest: Vec<Proc> = ["h1", "h2"]
+        .iter()
+        .map(|n| start_worker(&dir, port, n, &[]))
+        .collect();
+    wait_until(Duration::from_secs(30), "three workers", workers(3));
+    let o = run(
+        "master",
+        &["submit", toml.to_str().unwrap(), "--addr", &url],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    wait_until(Duration::from_secs(300), "the run to finish", || {
+        runs_done(&db) == (1, 1)
+    });
+    assert_eq!(history(&db), reference, "only honest bits were applied");
+    // The metrics are published on the master's tick.
+    wait_until(
+        Duration::from_secs(10),
+        "the quarantine in the metrics",
+        || metric_value(&metrics_text(metrics), "mbh_quarantines_total").is_some_and(|v| v > 0.0),
+    );
+    let text = metrics_text(metrics);
+    assert_eq!(
+        metric_value(&text, "mbh_quarantines_total"),
+        Some(1.0),
+        "{text}"
+    );
+    assert_eq!(metric_value(&text, "mbh_quarantined_workers"), Some(1.0));
+    assert!(metric_value(&text, "mbh_audits_disagreed_total").unwrap_or(0.0) >= 1.0);
+    assert!(metric_value(&text, "mbh_audits_agreed_total").unwrap_or(0.0) >= 1.0);
+    let log = std::fs::read_to_string(dir.join("master.log")).unwrap();
+    let line = log
+        .lines()
+        .find(|l| l.contains("worker quarantined"))
+        .unwrap_or_else(|| {
+            panic!(
+                "no quarantine in the log:\n{}",
+                tail(&dir.join("master.log"), 30)
+            )
+        });
+    assert!(line.contains("liar"), "{line}");
+    assert!(
+        line.contains("generation 1,"),
+        "caught in the first generation: {line}"
+    );
+
+    // The operator sees it, and lets it back.
+    let listed =
+        String::from_utf8_lossy(&run("master", &["workers", "--addr", &url]).stdout).into_owned();
+    assert!(listed.contains("quarantined: liar ("), "{listed}");
+    let o = run("master", &["release", "liar", "--addr", &url]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = run("master", &["release", "liar", "--addr", &url]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("is not quarantined"));
+    let listed =
+        String::from_utf8_lossy(&run("master", &["workers", "--addr", &url]).stdout).into_owned();
+    assert!(!listed.contains("quarantined:"), "{listed}");
+}
