@@ -377,6 +377,12 @@ impl Scheduler {
         std::mem::take(&mut self.new_quarantines)
     }
 
+    /// Restores a quarantine the store kept (at start): no work for the
+    /// name, nothing to evaluate again.
+    pub fn restore_quarantine(&mut self, q: Quarantine) {
+        self.quarantined.insert(q.name.clone(), q);
+    }
+
     /// Lets a quarantined worker name have work again; false if it was not
     /// quarantined.
     pub fn release(&mut self, name: &str) -> bool {

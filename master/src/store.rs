@@ -21,7 +21,7 @@ use crate::experiment::RunPlan;
 use crate::run::{GenerationRecord, GenerationStats, RunState, SpeciesSize};
 
 /// The schema version this build writes: 2 added the results log.
-pub const SCHEMA_VERSION: i64 = 3;
+pub const SCHEMA_VERSION: i64 = 4;
 
 /// What went wrong with the database.
 #[derive(Debug, thiserror::Error)]
@@ -234,6 +234,12 @@ ALTER TABLE generations ADD COLUMN champion_links INTEGER NOT NULL DEFAULT 0;
 ALTER TABLE generations ADD COLUMN species_sizes TEXT NOT NULL DEFAULT '';
 ";
 
+/// Schema version 4: the worker names an audit quarantined (they get no
+/// work until released, across restarts).
+const QUARANTINE_TABLE: &str = "
+CREATE TABLE quarantine (name TEXT PRIMARY KEY, reason TEXT NOT NULL, at_ms INTEGER NOT NULL);
+";
+
 fn now_ms() -> i64 {
     std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
@@ -317,6 +323,7 @@ impl Store {
             conn.execute_batch(SCHEMA).map_err(self.err())?;
             conn.execute_batch(RESULTS_TABLE).map_err(self.err())?;
             conn.execute_batch(GENERATION_DETAIL).map_err(self.err())?;
+            conn.execute_batch(QUARANTINE_TABLE).map_err(self.err())?;
             conn.execute(
                 "INSERT INTO meta (key, value) VALUES ('schema_version', ?1)",
                 [SCHEMA_VERSION.to_string()],
@@ -377,7 +384,48 @@ impl Store {
             .map_err(self.err())?;
             tx.commit().map_err(self.err())?;
         }
+        if found < 4 {
+            let tx = conn.transaction().map_err(self.err())?;
+            tx.execute_batch(QUARANTINE_TABLE).map_err(self.err())?;
+            tx.execute(
+                "UPDATE meta SET value = '4' WHERE key = 'schema_version'",
+                [],
+            )
+            .map_err(self.err())?;
+            tx.commit().map_err(self.err())?;
+        }
         Ok(())
+    }
+
+    /// Records a quarantined worker name (kept if already there).
+    pub fn put_quarantine(&self, name: &str, reason: &str) -> Result<(), StoreError> {
+        let conn = self.conn.lock().expect("store lock");
+        conn.execute(
+            "INSERT OR IGNORE INTO quarantine (name, reason, at_ms) VALUES (?1, ?2, ?3)",
+            params![name, reason, now_ms()],
+        )
+        .map_err(self.err())?;
+        Ok(())
+    }
+
+    /// Forgets a quarantined worker name.
+    pub fn remove_quarantine(&self, name: &str) -> Result<(), StoreError> {
+        let conn = self.conn.lock().expect("store lock");
+        conn.execute("DELETE FROM quarantine WHERE name = ?1", [name])
+            .map_err(self.err())?;
+        Ok(())
+    }
+
+    /// The quarantined worker names with their reasons, oldest first.
+    pub fn quarantines(&self) -> Result<Vec<(String, String)>, StoreError> {
+        let conn = self.conn.lock().expect("store lock");
+        let mut stmt = conn
+            .prepare("SELECT name, reason FROM quarantine ORDER BY at_ms, name")
+            .map_err(self.err())?;
+        stmt.query_map([], |r| Ok((r.get(0)?, r.get(1)?)))
+            .map_err(self.err())?
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(self.err())
     }
 
     /// Creates an experiment and its runs (state running) in one transaction.

@@ -127,5 +127,5 @@ fn a_version_2_database_gains_the_champions_size_and_no_species_sizes() {
             |r| r.get(0),
         )
         .unwrap();
-    assert_eq!(version, "3");
+    assert_eq!(version, master::store::SCHEMA_VERSION.to_string());
 }

@@ -99,6 +99,12 @@ fn a_worker_that_flips_every_fitness_bit_is_caught_in_the_first_generation() {
         "caught in the first generation: {line}"
     );
 
+    // The quarantine survives a master restart.
+    wait_until(Duration::from_secs(10), "the quarantine stored", || {
+        e2e::count(&db, "SELECT count(*) FROM quarantine WHERE name = 'liar'") == 1
+    });
+    drop(_m);
+    let _m = start_master(&dir, port, &db, &[], "master-2.log");
     // The operator sees it, and lets it back.
     let listed =
         String::from_utf8_lossy(&run("master", &["workers", "--addr", &url]).stdout).into_owned();

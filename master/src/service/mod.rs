@@ -216,11 +216,17 @@ impl Master {
         let fingerprint = common::fingerprint::fingerprint();
         let (events, _) = broadcast::channel(4096);
         let (applier, applications) = std::sync::mpsc::channel();
+        // Quarantined names stay quarantined across restarts.
+        let mut sched = Scheduler::new(opts.scheduler.clone());
+        for (name, reason) in store.quarantines()? {
+            tracing::warn!(worker = %name, %reason, "worker name quarantined (`master release` lets it work)");
+            sched.restore_quarantine(crate::scheduler::Quarantine { name, reason });
+        }
         let master = Arc::new(Master {
             writer: Writer::start(Arc::clone(&store)).map_err(ServeError::Writer)?,
             applier,
             store,
-            sched: Mutex::new(Scheduler::new(opts.scheduler.clone())),
+            sched: Mutex::new(sched),
             meta: Mutex::new(HashMap::new()),
             fingerprint,
             token: opts.token.clone(),
@@ -588,7 +594,8 @@ impl Master {
         // Audits whose only possible auditors left: skipped, and the
         // generations they held back are applied.
         let settled = s.settle_audits();
-        for q in s.take_quarantines() {
+        let quarantines = s.take_quarantines();
+        for q in &quarantines {
             tracing::error!(
                 worker = %q.name,
                 reason = %q.reason,
@@ -609,6 +616,11 @@ impl Master {
         drop(s);
         for run in settled {
             self.advance(run);
+        }
+        for q in quarantines {
+            if let Err(e) = self.store.put_quarantine(&q.name, &q.reason) {
+                tracing::error!(worker = %q.name, error = %e, "cannot store the quarantine");
+            }
         }
         for (id, reason) in paused {
             if let Ok(row) = self.store.run(id)
