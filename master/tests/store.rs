@@ -87,12 +87,13 @@ fn a_version_2_database_gains_the_champions_size_and_no_species_sizes() {
     let dir = tempfile::tempdir().unwrap();
     let (path, computed) = evolve_into(dir.path());
     {
-        // What a version-2 master left: no detail columns.
+        // What a version-2 master left: no detail columns, no quarantine table.
         let conn = rusqlite::Connection::open(&path).unwrap();
         conn.execute_batch(
             "ALTER TABLE generations DROP COLUMN champion_neurons;
              ALTER TABLE generations DROP COLUMN champion_links;
              ALTER TABLE generations DROP COLUMN species_sizes;
+             DROP TABLE quarantine;
              UPDATE meta SET value = '2' WHERE key = 'schema_version';",
         )
         .unwrap();
