@@ -150,6 +150,8 @@ pub struct WorkerEntry {
     in_flight: usize,
     leases: BTreeSet<u64>,
     last_seen: Instant,
+    /// The name, shared by every result it gave (no copy per genome).
+    tag: std::sync::Arc<str>,
 }
 
 /// A run's evaluation state.
@@ -173,7 +175,7 @@ pub struct RunSlot {
     received: usize,
     queue: VecDeque<Batch>,
     /// The name of the worker that gave each accepted result.
-    by: Vec<Option<String>>,
+    by: Vec<Option<std::sync::Arc<str>>>,
     /// This generation's audit sample, ascending index.
     samples: Vec<Sample>,
     /// Audits still open; None until every result is in.
@@ -417,6 +419,7 @@ impl Scheduler {
             id,
             WorkerEntry {
                 id,
+                tag: std::sync::Arc::from(name.as_str()),
                 name,
                 slots,
                 code_version,
@@ -698,7 +701,7 @@ impl Scheduler {
         w.in_flight -= n;
         w.leases.remove(&r.lease_id);
         w.evaluations += n as u64;
-        let name = w.name.clone();
+        let tag = std::sync::Arc::clone(&w.tag);
         let secs = if r.busy_micros > 0 {
             r.busy_micros as f64 / 1e6
         } else {
@@ -716,7 +719,7 @@ impl Scheduler {
         if l.batch.audit.is_some() {
             let e = r.evaluations.into_iter().next().and_then(|g| g.evaluation);
             let bytes = e.map(|e| e.encode_to_vec()).unwrap_or_default();
-            return self.audit_result(l.run, l.batch.start, name, bytes);
+            return self.audit_result(l.run, l.batch.start, tag.to_string(), bytes);
         }
         let slot = self.runs.get_mut(&l.run).expect("lease run");
         for (i, g) in r.evaluations.into_iter().enumerate() {
@@ -729,9 +732,9 @@ impl Scheduler {
                 self.counters.duplicate_evaluations += 1;
             }
             if let Ok(j) = slot.samples.binary_search_by_key(&k, |x| x.index) {
-                slot.samples[j].first = Some((name.clone(), e.encode_to_vec()));
+                slot.samples[j].first = Some((tag.to_string(), e.encode_to_vec()));
             }
-            slot.by[k] = Some(name.clone());
+            slot.by[k] = Some(std::sync::Arc::clone(&tag));
             slot.results[k] = Some(EvalResult {
                 fitness: e.fitness,
                 brain_steps: e.brain_steps.into_iter().map(|b| b.steps).collect(),
