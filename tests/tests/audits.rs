@@ -2,20 +2,21 @@
 //! bits (the worker's `MBH_FAULT_FLIP_FITNESS` switch flips the last bit
 //! of the fitness it sends; its Hello fingerprint stays right) is caught by
 //! the audits, quarantined, and the run's history equals the undisturbed
-//! standalone run's.
+//! standalone run's; honest workers killed and restarted under a 10% audit
+//! rate are never quarantined, and the history is unchanged.
 
 use std::path::PathBuf;
 use std::time::Duration;
 
 use e2e::*;
 
-fn experiment(dir: &TempDir, generations: u32) -> PathBuf {
+fn experiment(dir: &TempDir, generations: u32, population: u32) -> PathBuf {
     let p = dir.join("audits.toml");
     std::fs::write(
         &p,
         format!(
             "name = \"audits\"\nseed = 31\ndomains = [\"dual_task\"]\nmethods = [\"2M\"]\nruns = 1\n\
-             generations = {generations}\npopulation = 60\n"
+             generations = {generations}\npopulation = {population}\n"
         ),
     )
     .unwrap();
@@ -25,7 +26,7 @@ fn experiment(dir: &TempDir, generations: u32) -> PathBuf {
 #[test]
 fn a_worker_that_flips_every_fitness_bit_is_caught_in_the_first_generation() {
     let dir = TempDir::new("audits-every");
-    let toml = experiment(&dir, 12);
+    let toml = experiment(&dir, 12, 60);
     let reference = standalone_history(&dir, &toml, 2);
     let (port, metrics) = (free_port(), free_port());
     let db = dir.join("served.sqlite");
@@ -117,4 +118,73 @@ fn a_worker_that_flips_every_fitness_bit_is_caught_in_the_first_generation() {
     let listed =
         String::from_utf8_lossy(&run("master", &["workers", "--addr", &url]).stdout).into_owned();
     assert!(!listed.contains("quarantined:"), "{listed}");
+}
+
+#[test]
+fn honest_workers_killed_and_restarted_under_audits_are_never_quarantined() {
+    let dir = TempDir::new("audits-honest");
+    let toml = experiment(&dir, 300, 100);
+    let reference = standalone_history(&dir, &toml, 2);
+    let (port, metrics) = (free_port(), free_port());
+    let db = dir.join("served.sqlite");
+    let metrics_addr = format!("127.0.0.1:{metrics}");
+    let _m = start_master(
+        &dir,
+        port,
+        &db,
+        &["--audit-rate", "0.1", "--metrics", &metrics_addr],
+        "master.log",
+    );
+    let mut workers: Vec<Proc> = (0..3)
+        .map(|i| start_worker(&dir, port, &format!("w{i}-0"), &[]))
+        .collect();
+    let url = format!("http://127.0.0.1:{port}");
+    let o = run(
+        "master",
+        &["submit", toml.to_str().unwrap(), "--addr", &url],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // Kills at fixed intervals (a splitmix schedule would do as well: what
+    // matters is that audits are in flight when a worker dies).
+    let mut z: u64 = 19;
+    for kill in 1..=8 {
+        z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let pause = 200 + (z >> 33) % 600;
+        std::thread::sleep(Duration::from_millis(pause));
+        assert_ne!(
+            runs_done(&db),
+            (1, 1),
+            "the run ended after {kill} kills: lengthen it"
+        );
+        let i = (z % 3) as usize;
+        workers[i].kill();
+        workers[i] = start_worker(&dir, port, &format!("w{i}-{kill}"), &[]);
+    }
+    wait_until(Duration::from_secs(300), "the run to finish", || {
+        runs_done(&db) == (1, 1)
+    });
+    assert_eq!(
+        history(&db),
+        reference,
+        "the history under audits and kills"
+    );
+    wait_until(Duration::from_secs(10), "the audits in the metrics", || {
+        metric_value(&metrics_text(metrics), "mbh_audits_agreed_total").is_some_and(|v| v > 0.0)
+    });
+    let text = metrics_text(metrics);
+    assert_eq!(
+        metric_value(&text, "mbh_quarantines_total"),
+        Some(0.0),
+        "{text}"
+    );
+    assert_eq!(
+        metric_value(&text, "mbh_audits_disagreed_total"),
+        Some(0.0),
+        "{text}"
+    );
+    assert!(
+        metric_value(&text, "mbh_audits_agreed_total").unwrap_or(0.0) > 100.0,
+        "{text}"
+    );
+    assert_eq!(e2e::count(&db, "SELECT count(*) FROM quarantine"), 0);
 }
