@@ -347,19 +347,24 @@ impl Scheduler {
             .map(|(&k, _)| k)
             .collect();
         for lease_id in gone {
-            if let Some(l) = self.leases.remove(&lease_id)
-                && let Some(w) = self.workers.get_mut(&l.worker)
-            {
-                w.in_flight -= l.batch.end - l.batch.start;
-                w.leases.remove(&lease_id);
-                let _ = w
-                    .outbox
-                    .try_send(Ok(master_message(encoded::Body::Revoke(v1::Revoke {
-                        lease_id,
-                    }))));
-            }
+            self.revoke(lease_id);
         }
         self.runs.remove(&id)
+    }
+
+    /// Ends a live lease without requeueing its batch, and tells its worker.
+    fn revoke(&mut self, lease_id: u64) {
+        if let Some(l) = self.leases.remove(&lease_id)
+            && let Some(w) = self.workers.get_mut(&l.worker)
+        {
+            w.in_flight -= l.batch.end - l.batch.start;
+            w.leases.remove(&lease_id);
+            let _ = w
+                .outbox
+                .try_send(Ok(master_message(encoded::Body::Revoke(v1::Revoke {
+                    lease_id,
+                }))));
+        }
     }
 
     /// Pauses a run (no new leases) with a reason.
@@ -935,17 +940,7 @@ impl Scheduler {
             .map(|(&id, _)| id)
             .collect();
         for lease_id in void {
-            if let Some(l) = self.leases.remove(&lease_id)
-                && let Some(w) = self.workers.get_mut(&l.worker)
-            {
-                w.in_flight -= l.batch.end - l.batch.start;
-                w.leases.remove(&lease_id);
-                let _ = w
-                    .outbox
-                    .try_send(Ok(master_message(encoded::Body::Revoke(v1::Revoke {
-                        lease_id,
-                    }))));
-            }
+            self.revoke(lease_id);
         }
     }
 

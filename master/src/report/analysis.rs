@@ -281,6 +281,13 @@ fn value_at(run: &RunData, g: u32, value: impl Fn(&GenerationStats) -> f64) -> O
 /// The champion fitness curves of one domain's runs, in method order (the
 /// live page's curves: the same as the report's).
 pub fn fitness_curves(runs: &[RunData], domain: Domain) -> Vec<Curve> {
+    let (runs, methods) = domain_runs(runs, domain);
+    curves_of(&runs, &methods, |g| g.champion_fitness)
+}
+
+/// A domain's runs with at least one generation, and their methods in the
+/// canonical order.
+fn domain_runs(runs: &[RunData], domain: Domain) -> (Vec<&RunData>, Vec<Method>) {
     let runs: Vec<&RunData> = runs
         .iter()
         .filter(|r| r.domain == domain && !r.history.is_empty())
@@ -290,7 +297,7 @@ pub fn fitness_curves(runs: &[RunData], domain: Domain) -> Vec<Curve> {
         .copied()
         .filter(|m| runs.iter().any(|r| r.method == *m))
         .collect();
-    curves_of(&runs, &methods, |g| g.champion_fitness)
+    (runs, methods)
 }
 
 /// One curve per method of `value` over the generations every run of the
@@ -331,16 +338,7 @@ fn curves_of(
 
 fn analyse_domain(data: &ExperimentData, domain: Domain, species_replicate: u32) -> DomainAnalysis {
     let measure = Measure::of(domain);
-    let runs: Vec<&RunData> = data
-        .runs
-        .iter()
-        .filter(|r| r.domain == domain && !r.history.is_empty())
-        .collect();
-    let methods: Vec<Method> = Method::ALL
-        .iter()
-        .copied()
-        .filter(|m| runs.iter().any(|r| r.method == *m))
-        .collect();
+    let (runs, methods) = domain_runs(&data.runs, domain);
     let curves = curves_of(&runs, &methods, |g| g.champion_fitness);
     let species = curves_of(&runs, &methods, |g| f64::from(g.species));
     let neurons = curves_of(&runs, &methods, |g| f64::from(g.champion_neurons));
