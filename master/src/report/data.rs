@@ -69,6 +69,26 @@ pub struct RunData {
     pub champion: Option<FinalChampion>,
 }
 
+impl RunData {
+    /// A stored run row with its history and latest champion.
+    pub fn of_row(
+        r: &crate::store::RunRow,
+        history: Vec<GenerationStats>,
+        champion: Option<FinalChampion>,
+    ) -> RunData {
+        RunData {
+            id: r.id,
+            domain: r.plan.domain,
+            method: r.plan.method,
+            replicate: r.plan.replicate,
+            state: r.state,
+            generations: r.plan.generations,
+            history,
+            champion,
+        }
+    }
+}
+
 /// An experiment and all its runs.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ExperimentData {
@@ -128,16 +148,7 @@ impl ExperimentData {
                         genome_json,
                         brain_steps,
                     });
-            runs.push(RunData {
-                id: r.id,
-                domain: r.plan.domain,
-                method: r.plan.method,
-                replicate: r.plan.replicate,
-                state: r.state,
-                generations: r.plan.generations,
-                history,
-                champion,
-            });
+            runs.push(RunData::of_row(&r, history, champion));
         }
         Ok(ExperimentData::new(
             id, exp.name, exp.seed, exp.toml, &spec, runs,

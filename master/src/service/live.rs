@@ -212,14 +212,9 @@ fn curves(live: &Live, id: u64, name: &str, runs: &[RunRow], stored: u64) -> Res
                 .champion_fitness_after(r.id, after)
                 .map_err(|e| e.to_string())?,
         );
-        data.push(RunData {
-            id: r.id,
-            domain: r.plan.domain,
-            method: r.plan.method,
-            replicate: r.plan.replicate,
-            state: r.state,
-            generations: r.plan.generations,
-            history: known
+        data.push(RunData::of_row(
+            r,
+            known
                 .iter()
                 .map(|&(generation, champion_fitness)| GenerationStats {
                     generation,
@@ -235,8 +230,8 @@ fn curves(live: &Live, id: u64, name: &str, runs: &[RunRow], stored: u64) -> Res
                     species_sizes: Vec::new(),
                 })
                 .collect(),
-            champion: None,
-        });
+            None,
+        ));
     }
     let mut domains_seen: Vec<Domain> = data.iter().map(|r| r.domain).collect();
     domains_seen.sort_by_key(|d| Domain::ALL.iter().position(|x| x == d));
