@@ -32,6 +32,7 @@ pub fn record(s: &Scheduler) {
     metrics::counter!("mbh_audits_skipped_total").absolute(c.audits_skipped);
     metrics::counter!("mbh_quarantines_total").absolute(c.quarantines);
     metrics::counter!("mbh_reevaluations_total").absolute(c.reevaluations);
+    metrics::counter!("mbh_generations_total").absolute(c.generations_applied);
     metrics::gauge!("mbh_quarantined_workers").set(s.quarantined().count() as f64);
     metrics::gauge!("mbh_live_leases").set(s.live_leases() as f64);
     metrics::gauge!("mbh_workers").set(s.workers().count() as f64);

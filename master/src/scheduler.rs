@@ -219,6 +219,8 @@ pub struct Counters {
     pub quarantines: u64,
     /// Results of quarantined workers evaluated again.
     pub reevaluations: u64,
+    /// Generations applied (stored) by the service, over every run.
+    pub generations_applied: u64,
 }
 
 /// A quarantined worker name: why, and the runs and generations not yet

@@ -69,11 +69,15 @@ fn a_worker_that_flips_every_fitness_bit_is_caught_in_the_first_generation() {
         runs_done(&db) == (1, 1)
     });
     assert_eq!(history(&db), reference, "only honest bits were applied");
-    // The metrics are published on the master's tick.
+    // The metrics are published on the master's tick, twice a second: a
+    // run this short can end inside one tick (CI once read a snapshot from
+    // between the quarantine and the first agreement), so wait for a
+    // snapshot taken after the run's last generation.
+    let finished = |t: &str| metric_value(t, "mbh_generations_total").is_some_and(|v| v >= 12.0);
     wait_until(
         Duration::from_secs(10),
-        "the quarantine in the metrics",
-        || metric_value(&metrics_text(metrics), "mbh_quarantines_total").is_some_and(|v| v > 0.0),
+        "the finished run in the metrics",
+        || finished(&metrics_text(metrics)),
     );
     let text = metrics_text(metrics);
     assert_eq!(

@@ -466,6 +466,9 @@ impl Master {
         }
         {
             let mut s = self.sched.lock().expect("scheduler lock");
+            if record.is_some() {
+                s.counters.generations_applied += 1;
+            }
             match genomes {
                 None => {
                     s.remove_run(run_id);
