@@ -172,9 +172,14 @@ fn honest_workers_killed_and_restarted_under_audits_are_never_quarantined() {
         reference,
         "the history under audits and kills"
     );
-    wait_until(Duration::from_secs(10), "the audits in the metrics", || {
-        metric_value(&metrics_text(metrics), "mbh_audits_agreed_total").is_some_and(|v| v > 0.0)
-    });
+    wait_until(
+        Duration::from_secs(10),
+        "the finished run in the metrics",
+        || {
+            metric_value(&metrics_text(metrics), "mbh_generations_total")
+                .is_some_and(|v| v >= 300.0)
+        },
+    );
     let text = metrics_text(metrics);
     assert_eq!(
         metric_value(&text, "mbh_quarantines_total"),
