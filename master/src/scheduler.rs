@@ -169,6 +169,7 @@ pub struct RunSlot {
     pub run: Option<Run>,
     /// Paused with this reason.
     pub paused: Option<String>,
+    /// The step being evaluated ([`RunSlot::generation`]).
     generation: u32,
     genomes: Vec<prost::bytes::Bytes>,
     results: Vec<Option<EvalResult>>,
@@ -183,10 +184,24 @@ pub struct RunSlot {
 }
 
 impl RunSlot {
-    /// The generation being evaluated (1 while the initial population is).
+    /// The step being evaluated, which is the number of the generation it
+    /// completes as stored (0: the initial population).
     pub fn generation(&self) -> u32 {
         self.generation
     }
+}
+
+/// A generation whose results are all in and audited, taken to be applied.
+#[derive(Debug)]
+pub struct Completed {
+    /// The run, to apply the results to.
+    pub run: Run,
+    /// The results, in genome order.
+    pub results: Vec<EvalResult>,
+    /// The worker names whose results these are, with how many each gave
+    /// (ascending name): stored with the step, so a worker quarantined later
+    /// can be traced to the generations it touched.
+    pub contributors: Vec<(String, u32)>,
 }
 
 /// Counters for metrics.
@@ -312,7 +327,7 @@ impl Scheduler {
     fn prepare(slot: &mut RunSlot, run: Run, genomes: Vec<prost::bytes::Bytes>, rate: f64) {
         slot.genomes = genomes;
         let n = slot.genomes.len();
-        slot.generation = run.generation() + 1;
+        slot.generation = run.step();
         slot.results = vec![None; n];
         slot.received = 0;
         slot.queue = VecDeque::from([Batch::work(0, n)]);
@@ -548,90 +563,121 @@ impl Scheduler {
     }
 
     /// Hands out leases to every worker with spare capacity, taking runs in
-    /// round robin. Returns the number of leases issued.
+    /// round robin and workers in turn, one batch each per pass. Returns the
+    /// number of leases issued.
+    ///
+    /// When work is scarce (one run, many workers) no batch is larger than
+    /// an equal share of the queued genomes among the workers with room, so
+    /// a generation is spread over every worker instead of filling the
+    /// first one's pipeline (measured: with one run of 100 genomes the
+    /// third of three workers got no lease in 100 generations before).
     pub fn pump(&mut self, now: Instant) -> usize {
+        let mut open: Vec<u64> = self
+            .workers
+            .iter()
+            .filter(|(_, w)| {
+                !self.quarantined.contains_key(&w.name)
+                    && w.in_flight < w.slots * self.config.in_flight_per_slot
+            })
+            .map(|(&id, _)| id)
+            .collect();
+        if open.is_empty() {
+            return 0;
+        }
+        let queued: usize = self
+            .runs
+            .values()
+            .filter(|s| s.run.is_some() && s.paused.is_none())
+            .flat_map(|s| s.queue.iter())
+            .filter(|b| b.audit.is_none())
+            .map(|b| b.end - b.start)
+            .sum();
+        let share = queued.div_ceil(open.len()).max(1);
         let mut issued = 0;
-        let worker_ids: Vec<u64> = self.workers.keys().copied().collect();
-        for wid in worker_ids {
-            if self.quarantined.contains_key(&self.workers[&wid].name) {
-                continue;
-            }
-            loop {
-                let w = &self.workers[&wid];
-                let capacity = w.slots * self.config.in_flight_per_slot;
-                if w.in_flight >= capacity {
-                    break;
-                }
-                let name = w.name.clone();
-                let Some((run_id, at)) = self.next_run_with_work(&name) else {
-                    break;
-                };
-                let slot = self.runs.get_mut(&run_id).expect("run with work");
-                let front = slot.queue.remove(at).expect("queued work");
-                let w = &self.workers[&wid];
-                let size = if front.failed_on.is_empty() && front.audit.is_none() {
-                    self.batch_size(w, front.end - front.start)
-                } else {
-                    front.end - front.start
-                };
-                let slot = self.runs.get_mut(&run_id).expect("run with work");
-                let batch = Batch {
-                    end: front.start + size,
-                    ..front.clone()
-                };
-                if batch.end < front.end {
-                    slot.queue.push_front(Batch {
-                        start: batch.end,
-                        ..front
-                    });
-                }
-                let lease_id = self.next_lease;
-                self.next_lease += 1;
-                let expected = w.rate.map_or(0.0, |r| size as f64 / (r * w.slots as f64));
-                let deadline = now
-                    + self.config.min_deadline.max(Duration::from_secs_f64(
-                        expected * self.config.deadline_factor,
-                    ));
-                let assign = encoded::Assign {
-                    lease_id,
-                    attempt: batch.attempt,
-                    deadline_unix_ms: unix_ms_in(deadline.saturating_duration_since(now)),
-                    run_id,
-                    generation: slot.generation,
-                    domain: v1::Domain::from(slot.domain) as i32,
-                    method: v1::Method::from(slot.method) as i32,
-                    profile: v1::Profile::from(slot.profile) as i32,
-                    genomes: slot.genomes[batch.start..batch.end].to_vec(),
-                };
-                let generation = slot.generation;
-                let w = self.workers.get_mut(&wid).expect("worker");
-                if w.outbox
-                    .try_send(Ok(master_message(encoded::Body::Assign(assign))))
-                    .is_err()
-                {
-                    // The worker's stream is gone or stuck: give the batch back and drop it.
-                    let slot = self.runs.get_mut(&run_id).expect("run");
-                    slot.queue.push_front(batch);
-                    self.disconnect(wid);
-                    break;
-                }
-                w.in_flight += size;
-                w.leases.insert(lease_id);
-                self.leases.insert(
-                    lease_id,
-                    Lease {
-                        run: run_id,
-                        generation,
-                        batch,
-                        worker: wid,
-                        deadline,
-                        issued: now,
-                    },
-                );
-                issued += 1;
-            }
+        while !open.is_empty() {
+            open.retain(|&wid| {
+                let more = self.issue(wid, share, now);
+                issued += usize::from(more.is_some());
+                more == Some(true)
+            });
         }
         issued
+    }
+
+    /// Issues one batch to worker `wid`, of at most `share` genomes unless
+    /// it is an audit or a retry. None when there was nothing to issue (or
+    /// its stream is gone), else whether it has room for more.
+    fn issue(&mut self, wid: u64, share: usize, now: Instant) -> Option<bool> {
+        let w = self.workers.get(&wid)?;
+        let capacity = w.slots * self.config.in_flight_per_slot;
+        if w.in_flight >= capacity {
+            return None;
+        }
+        let name = w.name.clone();
+        let (run_id, at) = self.next_run_with_work(&name)?;
+        let slot = self.runs.get_mut(&run_id).expect("run with work");
+        let front = slot.queue.remove(at).expect("queued work");
+        let w = &self.workers[&wid];
+        let size = if front.failed_on.is_empty() && front.audit.is_none() {
+            self.batch_size(w, front.end - front.start).min(share)
+        } else {
+            front.end - front.start
+        };
+        let slot = self.runs.get_mut(&run_id).expect("run with work");
+        let batch = Batch {
+            end: front.start + size,
+            ..front.clone()
+        };
+        if batch.end < front.end {
+            slot.queue.push_front(Batch {
+                start: batch.end,
+                ..front
+            });
+        }
+        let lease_id = self.next_lease;
+        self.next_lease += 1;
+        let expected = w.rate.map_or(0.0, |r| size as f64 / (r * w.slots as f64));
+        let deadline = now
+            + self.config.min_deadline.max(Duration::from_secs_f64(
+                expected * self.config.deadline_factor,
+            ));
+        let assign = encoded::Assign {
+            lease_id,
+            attempt: batch.attempt,
+            deadline_unix_ms: unix_ms_in(deadline.saturating_duration_since(now)),
+            run_id,
+            generation: slot.generation,
+            domain: v1::Domain::from(slot.domain) as i32,
+            method: v1::Method::from(slot.method) as i32,
+            profile: v1::Profile::from(slot.profile) as i32,
+            genomes: slot.genomes[batch.start..batch.end].to_vec(),
+        };
+        let generation = slot.generation;
+        let w = self.workers.get_mut(&wid).expect("worker");
+        if w.outbox
+            .try_send(Ok(master_message(encoded::Body::Assign(assign))))
+            .is_err()
+        {
+            // The worker's stream is gone or stuck: give the batch back and drop it.
+            let slot = self.runs.get_mut(&run_id).expect("run");
+            slot.queue.push_front(batch);
+            self.disconnect(wid);
+            return None;
+        }
+        w.in_flight += size;
+        w.leases.insert(lease_id);
+        self.leases.insert(
+            lease_id,
+            Lease {
+                run: run_id,
+                generation,
+                batch,
+                worker: wid,
+                deadline,
+                issued: now,
+            },
+        );
+        Some(w.in_flight < capacity)
     }
 
     /// The next run, round robin, with a batch the worker `name` may take,
@@ -1013,8 +1059,9 @@ impl Scheduler {
         true
     }
 
-    /// Takes a completed generation's run and results (in genome order) to apply them.
-    pub fn take_completed(&mut self, id: u64) -> Option<(Run, Vec<EvalResult>)> {
+    /// Takes a completed generation's run, results (in genome order) and
+    /// contributors to apply them.
+    pub fn take_completed(&mut self, id: u64) -> Option<Completed> {
         let slot = self.runs.get_mut(&id)?;
         if !queue_is_settled(slot) {
             return None;
@@ -1025,9 +1072,18 @@ impl Scheduler {
             .drain(..)
             .map(|r| r.expect("complete"))
             .collect();
+        let mut by: BTreeMap<&str, u32> = BTreeMap::new();
+        for name in slot.by.iter().flatten() {
+            *by.entry(name).or_default() += 1;
+        }
+        let contributors = by.into_iter().map(|(n, k)| (n.to_string(), k)).collect();
         slot.genomes.clear();
         slot.queue.clear();
-        Some((run, results))
+        Some(Completed {
+            run,
+            results,
+            contributors,
+        })
     }
 
     /// Puts a run back with its next generation pending; `genomes` is
@@ -1353,7 +1409,7 @@ mod tests {
             s.result(w1, answer(&last, base), t0),
             ResultOutcome::Completed(1)
         );
-        let (_, results) = s.take_completed(1).expect("complete");
+        let results = s.take_completed(1).expect("complete").results;
         let fitness: Vec<f64> = results.iter().map(|r| r.fitness).collect();
         let expected: Vec<f64> = (1..=POPULATION).map(|k| k as f64).collect();
         assert_eq!(fitness, expected);
@@ -1533,7 +1589,7 @@ mod tests {
         assert_eq!(s.counters.audits_sent, POPULATION as u64);
         assert_eq!(s.counters.audits_agreed, POPULATION as u64);
         assert_eq!(s.counters.quarantines, 0);
-        let (_, results) = s.take_completed(1).expect("complete");
+        let results = s.take_completed(1).expect("complete").results;
         for (g, r) in genomes.iter().zip(&results) {
             assert_eq!(r.fitness.to_bits(), evaluate(g, false).fitness.to_bits());
         }
@@ -1557,7 +1613,11 @@ mod tests {
         assert_eq!(s.take_quarantines().len(), 1);
         assert!(s.counters.audits_disagreed >= 1 && s.counters.reevaluations >= 1);
         let genomes = s.run(1).unwrap().genomes.clone();
-        let (run, results) = s.take_completed(1).expect("complete");
+        let Completed {
+            run,
+            results,
+            contributors,
+        } = s.take_completed(1).expect("complete");
         for (g, r) in genomes.iter().zip(&results) {
             assert_eq!(
                 r.fitness.to_bits(),
@@ -1565,6 +1625,13 @@ mod tests {
                 "only honest bits are applied"
             );
         }
+        let names: Vec<&str> = contributors.iter().map(|(n, _)| n.as_str()).collect();
+        assert!(names.iter().all(|&n| n == "b" || n == "c"), "{names:?}");
+        assert_eq!(
+            contributors.iter().map(|(_, k)| *k as usize).sum::<usize>(),
+            POPULATION,
+            "every result has its contributor"
+        );
         // Quarantined: no more work until released.
         let next = Scheduler::wire_pending(&run);
         s.install(1, run, next);

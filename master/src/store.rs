@@ -21,7 +21,7 @@ use crate::experiment::RunPlan;
 use crate::run::{GenerationRecord, GenerationStats, RunState, SpeciesSize};
 
 /// The schema version this build writes: 2 added the results log.
-pub const SCHEMA_VERSION: i64 = 4;
+pub const SCHEMA_VERSION: i64 = 5;
 
 /// What went wrong with the database.
 #[derive(Debug, thiserror::Error)]
@@ -147,6 +147,9 @@ pub struct StepWrite {
     pub state: RunState,
     /// The run's evaluations, all steps.
     pub evaluations_total: u64,
+    /// The worker names whose results the step applied, with how many each
+    /// gave (empty when evaluated in process).
+    pub contributors: Vec<(String, u32)>,
 }
 
 /// A completed generation's row.
@@ -240,6 +243,33 @@ const QUARANTINE_TABLE: &str = "
 CREATE TABLE quarantine (name TEXT PRIMARY KEY, reason TEXT NOT NULL, at_ms INTEGER NOT NULL);
 ";
 
+/// Schema version 5: the worker names whose results each step applied
+/// (`workers` is JSON `{"name": evaluations, ...}`), and a released
+/// quarantine's release time (the row stays, so the generations its worker
+/// touched before stay listed).
+const CONTRIBUTIONS_TABLE: &str = "
+CREATE TABLE contributions (
+    run_id INTEGER NOT NULL REFERENCES runs(id), step INTEGER NOT NULL, workers TEXT NOT NULL,
+    at_ms INTEGER NOT NULL, PRIMARY KEY (run_id, step)) WITHOUT ROWID;
+ALTER TABLE quarantine ADD COLUMN released_ms INTEGER;
+";
+
+/// A quarantined worker's results in a run's applied generations.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Suspect {
+    /// The worker name.
+    pub worker: String,
+    /// Why it was quarantined.
+    pub reason: String,
+    /// When it was released (Unix ms), or None while it is quarantined.
+    pub released_ms: Option<i64>,
+    /// The stored generations (steps: 0 is the initial population) that
+    /// applied its results, ascending.
+    pub generations: Vec<u32>,
+    /// How many of the applied evaluations it gave.
+    pub evaluations: u64,
+}
+
 fn now_ms() -> i64 {
     std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
@@ -324,6 +354,8 @@ impl Store {
             conn.execute_batch(RESULTS_TABLE).map_err(self.err())?;
             conn.execute_batch(GENERATION_DETAIL).map_err(self.err())?;
             conn.execute_batch(QUARANTINE_TABLE).map_err(self.err())?;
+            conn.execute_batch(CONTRIBUTIONS_TABLE)
+                .map_err(self.err())?;
             conn.execute(
                 "INSERT INTO meta (key, value) VALUES ('schema_version', ?1)",
                 [SCHEMA_VERSION.to_string()],
@@ -394,33 +426,105 @@ impl Store {
             .map_err(self.err())?;
             tx.commit().map_err(self.err())?;
         }
+        if found < 5 {
+            // Steps stored before version 5 have no contributors: a worker
+            // quarantined later lists none of them.
+            let tx = conn.transaction().map_err(self.err())?;
+            tx.execute_batch(CONTRIBUTIONS_TABLE).map_err(self.err())?;
+            tx.execute(
+                "UPDATE meta SET value = '5' WHERE key = 'schema_version'",
+                [],
+            )
+            .map_err(self.err())?;
+            tx.commit().map_err(self.err())?;
+        }
         Ok(())
     }
 
-    /// Records a quarantined worker name (kept if already there).
+    /// Records a quarantined worker name (kept if it is quarantined already;
+    /// a released one is quarantined again with the new reason).
     pub fn put_quarantine(&self, name: &str, reason: &str) -> Result<(), StoreError> {
         let conn = self.conn.lock().expect("store lock");
         conn.execute(
-            "INSERT OR IGNORE INTO quarantine (name, reason, at_ms) VALUES (?1, ?2, ?3)",
+            "INSERT INTO quarantine (name, reason, at_ms) VALUES (?1, ?2, ?3)
+             ON CONFLICT (name) DO UPDATE SET reason = excluded.reason, at_ms = excluded.at_ms,
+                released_ms = NULL WHERE quarantine.released_ms IS NOT NULL",
             params![name, reason, now_ms()],
         )
         .map_err(self.err())?;
         Ok(())
     }
 
-    /// Forgets a quarantined worker name.
-    pub fn remove_quarantine(&self, name: &str) -> Result<(), StoreError> {
+    /// Records a quarantined worker name's release. The row stays: the
+    /// generations it touched before stay listed ([`Store::suspects`]).
+    pub fn release_quarantine(&self, name: &str) -> Result<(), StoreError> {
         let conn = self.conn.lock().expect("store lock");
-        conn.execute("DELETE FROM quarantine WHERE name = ?1", [name])
-            .map_err(self.err())?;
+        conn.execute(
+            "UPDATE quarantine SET released_ms = ?2 WHERE name = ?1 AND released_ms IS NULL",
+            params![name, now_ms()],
+        )
+        .map_err(self.err())?;
         Ok(())
+    }
+
+    /// Whether any worker was ever quarantined (released or not).
+    pub fn any_quarantine(&self) -> Result<bool, StoreError> {
+        let conn = self.conn.lock().expect("store lock");
+        conn.query_row("SELECT EXISTS (SELECT 1 FROM quarantine)", [], |r| r.get(0))
+            .map_err(self.err())
+    }
+
+    /// The results of quarantined workers in a run's applied generations:
+    /// for a worker quarantined now, every step that applied its results;
+    /// for a released one, those stored before its release.
+    pub fn suspects(&self, run: u64) -> Result<Vec<Suspect>, StoreError> {
+        let conn = self.conn.lock().expect("store lock");
+        let mut stmt = conn
+            .prepare_cached(
+                "SELECT q.name, q.reason, q.released_ms, c.step, j.value
+                 FROM contributions c, json_each(c.workers) j JOIN quarantine q ON q.name = j.key
+                 WHERE c.run_id = ?1 AND (q.released_ms IS NULL OR c.at_ms <= q.released_ms)
+                 ORDER BY q.name, c.step",
+            )
+            .map_err(self.err())?;
+        let rows = stmt
+            .query_map([run as i64], |r| {
+                Ok((
+                    r.get::<_, String>(0)?,
+                    r.get::<_, String>(1)?,
+                    r.get::<_, Option<i64>>(2)?,
+                    r.get::<_, u32>(3)?,
+                    r.get::<_, i64>(4)?,
+                ))
+            })
+            .map_err(self.err())?;
+        let mut out: Vec<Suspect> = Vec::new();
+        for row in rows {
+            let (worker, reason, released_ms, step, n) = row.map_err(self.err())?;
+            match out.last_mut() {
+                Some(s) if s.worker == worker => {
+                    s.generations.push(step);
+                    s.evaluations += n.max(0) as u64;
+                }
+                _ => out.push(Suspect {
+                    worker,
+                    reason,
+                    released_ms,
+                    generations: vec![step],
+                    evaluations: n.max(0) as u64,
+                }),
+            }
+        }
+        Ok(out)
     }
 
     /// The quarantined worker names with their reasons, oldest first.
     pub fn quarantines(&self) -> Result<Vec<(String, String)>, StoreError> {
         let conn = self.conn.lock().expect("store lock");
         let mut stmt = conn
-            .prepare("SELECT name, reason FROM quarantine ORDER BY at_ms, name")
+            .prepare(
+                "SELECT name, reason FROM quarantine WHERE released_ms IS NULL ORDER BY at_ms, name",
+            )
             .map_err(self.err())?;
         stmt.query_map([], |r| Ok((r.get(0)?, r.get(1)?)))
             .map_err(self.err())?
@@ -510,6 +614,25 @@ impl Store {
                         r.champion_neurons,
                         r.champion_links,
                         species_sizes_text(&r.species_sizes),
+                    ])
+                })
+                .map_err(self.err())?;
+            }
+            if !w.contributors.is_empty() {
+                let by: serde_json::Map<String, serde_json::Value> = w
+                    .contributors
+                    .iter()
+                    .map(|(n, k)| (n.clone(), (*k).into()))
+                    .collect();
+                tx.prepare_cached(
+                    "INSERT OR REPLACE INTO contributions (run_id, step, workers, at_ms) VALUES (?1, ?2, ?3, ?4)",
+                )
+                .and_then(|mut st| {
+                    st.execute(params![
+                        run,
+                        w.step,
+                        serde_json::Value::Object(by).to_string(),
+                        now_ms()
                     ])
                 })
                 .map_err(self.err())?;

@@ -127,6 +127,8 @@ pub struct RunLive {
     pub eta_seconds: f64,
     /// Why the run is paused (empty when it is not).
     pub pause_reason: String,
+    /// Quarantined workers' results in its applied generations.
+    pub suspects: Vec<crate::store::Suspect>,
 }
 
 /// A run's status: its stored row (with its latest generation's
@@ -149,6 +151,17 @@ pub fn run_status_to_wire(row: &RunRow, live: RunLive) -> v1::RunStatus {
         pause_reason: live.pause_reason,
         code_version: row.code_version.clone(),
         fingerprint: row.fingerprint.clone(),
+        suspect: live
+            .suspects
+            .into_iter()
+            .map(|s| v1::SuspectResults {
+                worker: s.worker,
+                reason: s.reason,
+                generations: s.generations,
+                evaluations: s.evaluations,
+                released_unix_ms: s.released_ms.unwrap_or(0),
+            })
+            .collect(),
     }
 }
 

@@ -1,13 +1,14 @@
 //! The store's generation rows: what a run computes is what is read back
-//! (species sizes and the champion's size included), and a database of
-//! schema version 2 gains the champion's size from its stored genomes.
+//! (species sizes and the champion's size included), a database of schema
+//! version 2 gains the champion's size from its stored genomes, and a
+//! quarantined worker's results are traced to the steps that applied them.
 
 use common::ProfileKind;
 use common::genome::{Genome, GenomeLimits};
 use master::evolve::evaluate_pending;
 use master::experiment::ExperimentSpec;
 use master::run::{GenerationStats, Run, RunState, encode_results};
-use master::store::{GenerationWrite, StepWrite, Store};
+use master::store::{GenerationWrite, StepWrite, Store, Suspect};
 
 const SPEC: &str = r#"
 name = "store"
@@ -18,6 +19,16 @@ runs = 1
 generations = 4
 population = 40
 "#;
+
+/// Who evaluated step `step`'s genomes in [`evolve_into`]: "a" 10 of the
+/// even steps' genomes and none of the odd ones', "b" the rest.
+fn contributors(step: u32) -> Vec<(String, u32)> {
+    if step.is_multiple_of(2) {
+        vec![("a".into(), 10), ("b".into(), 30)]
+    } else {
+        vec![("b".into(), 40)]
+    }
+}
 
 /// Evolves the one run of [`SPEC`] for its generations, storing every
 /// step; returns the database path (in `dir`) and the statistics and
@@ -52,6 +63,7 @@ fn evolve_into(dir: &std::path::Path) -> (std::path::PathBuf, Vec<(GenerationSta
                 snapshot: None,
                 state: RunState::Running,
                 evaluations_total: evaluations,
+                contributors: contributors(step),
             }])
             .unwrap();
     }
@@ -94,6 +106,7 @@ fn a_version_2_database_gains_the_champions_size_and_no_species_sizes() {
              ALTER TABLE generations DROP COLUMN champion_links;
              ALTER TABLE generations DROP COLUMN species_sizes;
              DROP TABLE quarantine;
+             DROP TABLE contributions;
              UPDATE meta SET value = '2' WHERE key = 'schema_version';",
         )
         .unwrap();
@@ -129,4 +142,66 @@ fn a_version_2_database_gains_the_champions_size_and_no_species_sizes() {
         )
         .unwrap();
     assert_eq!(version, master::store::SCHEMA_VERSION.to_string());
+}
+
+#[test]
+fn a_quarantined_workers_steps_are_listed_and_stay_listed_after_its_release() {
+    let dir = tempfile::tempdir().unwrap();
+    let (path, _) = evolve_into(dir.path());
+    let store = Store::open_existing(&path).unwrap();
+    let run = store.runs(None).unwrap()[0].id;
+    assert!(!store.any_quarantine().unwrap());
+    assert!(store.suspects(run).unwrap().is_empty(), "no quarantine");
+    store.put_quarantine("a", "wrong bits").unwrap();
+    assert!(store.any_quarantine().unwrap());
+    // Steps 0..=4 were written (generations 1..=4 and the initial
+    // population); "a" gave 10 results to each even one.
+    let listed = |released_ms: Option<i64>| Suspect {
+        worker: "a".into(),
+        reason: "wrong bits".into(),
+        released_ms,
+        generations: vec![0, 2, 4],
+        evaluations: 30,
+    };
+    assert_eq!(store.suspects(run).unwrap(), [listed(None)]);
+    assert_eq!(
+        store.quarantines().unwrap(),
+        [("a".to_string(), "wrong bits".to_string())]
+    );
+    // Quarantining it again keeps the first reason.
+    store.put_quarantine("a", "again").unwrap();
+    assert_eq!(store.suspects(run).unwrap(), [listed(None)]);
+
+    store.release_quarantine("a").unwrap();
+    assert!(store.quarantines().unwrap().is_empty(), "released");
+    let after = store.suspects(run).unwrap();
+    assert_eq!(after.len(), 1);
+    let released = after[0].released_ms.expect("a release time");
+    assert_eq!(after, [listed(Some(released))], "still listed");
+
+    // A step stored after the release is not suspect...
+    std::thread::sleep(std::time::Duration::from_millis(5));
+    store
+        .write_steps(&[&StepWrite {
+            run_id: run,
+            step: 6,
+            results: Vec::new(),
+            generation: None,
+            snapshot: None,
+            state: RunState::Running,
+            evaluations_total: 0,
+            contributors: contributors(6),
+        }])
+        .unwrap();
+    assert_eq!(store.suspects(run).unwrap(), [listed(Some(released))]);
+    // ...until the worker is quarantined again: then all of its steps are.
+    store.put_quarantine("a", "wrong again").unwrap();
+    let again = store.suspects(run).unwrap();
+    assert_eq!(again.len(), 1);
+    assert_eq!(
+        (again[0].reason.as_str(), again[0].released_ms),
+        ("wrong again", None)
+    );
+    assert_eq!(again[0].generations, [0, 2, 4, 6]);
+    assert_eq!(again[0].evaluations, 40);
 }

@@ -32,16 +32,29 @@ pub const FAULT_FLIP_FITNESS_ENV: &str = "MBH_FAULT_FLIP_FITNESS";
 /// Evaluations sent, for [`FAULT_FLIP_FITNESS_ENV`].
 static SENT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
 
-/// Applies [`FAULT_FLIP_FITNESS_ENV`] to an evaluation about to be sent.
-fn fault(every: Option<u64>, e: Option<v1::Evaluation>) -> Option<v1::Evaluation> {
-    let (Some(n), Some(mut e)) = (every, e.clone()) else {
-        return e;
+/// Applies [`FAULT_FLIP_FITNESS_ENV`] to a result's evaluations about to be
+/// sent, and logs the run, generation and how many were flipped (the audit
+/// tests' own record of what the worker did).
+fn fault(every: Option<u64>, work: &LeaseWork, lease: u64, evaluations: &mut [v1::GenomeResult]) {
+    let Some(n) = every else {
+        return;
     };
-    let k = SENT.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-    if k.is_multiple_of(n) {
-        e.fitness = f64::from_bits(e.fitness.to_bits() ^ 1);
+    let mut flipped = 0;
+    for e in evaluations.iter_mut().filter_map(|g| g.evaluation.as_mut()) {
+        let k = SENT.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+        if k.is_multiple_of(n) {
+            e.fitness = f64::from_bits(e.fitness.to_bits() ^ 1);
+            flipped += 1;
+        }
     }
-    Some(e)
+    tracing::warn!(
+        run = work.run,
+        generation = work.generation,
+        lease,
+        evaluations = evaluations.len(),
+        flipped,
+        "fault injection: result sent"
+    );
 }
 
 /// How a worker connects.
@@ -151,6 +164,8 @@ impl Pool {
 
 struct LeaseWork {
     attempt: u32,
+    run: u64,
+    generation: u32,
     results: Vec<Option<v1::Evaluation>>,
     left: usize,
     micros: u64,
@@ -357,20 +372,23 @@ async fn session(
                 }
                 work.left -= 1;
                 if work.left == 0 {
-                    let work = leases.remove(&d.lease).expect("present");
-                    let body = match work.failed {
+                    let mut work = leases.remove(&d.lease).expect("present");
+                    let body = match work.failed.take() {
                         Some(reason) => v1::worker_message::Body::Reject(v1::Reject { lease_id: d.lease, attempt: work.attempt, reason }),
-                        None => v1::worker_message::Body::Result(v1::Result {
-                            lease_id: d.lease,
-                            attempt: work.attempt,
-                            evaluations: work
-                                .results
+                        None => {
+                            let mut evaluations: Vec<v1::GenomeResult> = std::mem::take(&mut work.results)
                                 .into_iter()
                                 .enumerate()
-                                .map(|(i, e)| v1::GenomeResult { index: i as u32, evaluation: fault(flip, e) })
-                                .collect(),
-                            busy_micros: work.micros,
-                        }),
+                                .map(|(i, e)| v1::GenomeResult { index: i as u32, evaluation: e })
+                                .collect();
+                            fault(flip, &work, d.lease, &mut evaluations);
+                            v1::worker_message::Body::Result(v1::Result {
+                                lease_id: d.lease,
+                                attempt: work.attempt,
+                                evaluations,
+                                busy_micros: work.micros,
+                            })
+                        }
                     };
                     if out_tx.send(worker_message(body)).await.is_err() {
                         return Ok(Ended::Lost("the stream to the master closed".into()));
@@ -434,6 +452,8 @@ fn accept(
         a.lease_id,
         LeaseWork {
             attempt: a.attempt,
+            run: a.run_id,
+            generation: a.generation,
             results: vec![None; n],
             left: n,
             micros: 0,

@@ -231,6 +231,52 @@ fn status_table(runs: &[v1::RunStatus]) -> String {
         if !r.pause_reason.is_empty() {
             s += &format!("      paused: {}\n", r.pause_reason);
         }
+        for x in &r.suspect {
+            let state = if x.released_unix_ms == 0 {
+                "quarantined"
+            } else {
+                "quarantined, since released,"
+            };
+            s += &format!(
+                "      suspect: {} evaluations by {state} worker {} in generations {} ({})\n",
+                x.evaluations,
+                x.worker,
+                ranges(&x.generations),
+                x.reason
+            );
+        }
     }
     s
+}
+
+/// Ascending numbers written as ranges: `0-3, 5, 7-8`.
+fn ranges(xs: &[u32]) -> String {
+    let mut out: Vec<String> = Vec::new();
+    let mut i = 0;
+    while i < xs.len() {
+        let mut j = i;
+        while j + 1 < xs.len() && xs[j + 1] == xs[j] + 1 {
+            j += 1;
+        }
+        out.push(if j == i {
+            xs[i].to_string()
+        } else {
+            format!("{}-{}", xs[i], xs[j])
+        });
+        i = j + 1;
+    }
+    out.join(", ")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::ranges;
+
+    #[test]
+    fn generations_read_as_ranges() {
+        assert_eq!(ranges(&[]), "");
+        assert_eq!(ranges(&[4]), "4");
+        assert_eq!(ranges(&[0, 1, 2, 3, 5, 7, 8]), "0-3, 5, 7-8");
+        assert_eq!(ranges(&[1, 3, 5]), "1, 3, 5");
+    }
 }

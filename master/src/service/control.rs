@@ -59,7 +59,7 @@ fn need_id(id: u64, field: &str) -> Result<u64, Status> {
 }
 
 impl ControlService {
-    fn status(&self, row: &RunRow) -> v1::RunStatus {
+    fn status(&self, row: &RunRow) -> Result<v1::RunStatus, Status> {
         let (workers_busy, paused) = {
             let s = self.master.sched.lock().expect("scheduler lock");
             (
@@ -82,12 +82,20 @@ impl ControlService {
                         * (m.plan.generations - row.generation.min(m.plan.generations)) as f64
                 }
             });
+        let store = &self.master.store;
+        // No quarantine ever (the usual case): no query per run.
+        let suspects = if store.any_quarantine().map_err(store_status)? {
+            store.suspects(row.id).map_err(store_status)?
+        } else {
+            Vec::new()
+        };
         let live = RunLive {
             workers_busy: workers_busy as u32,
             eta_seconds: eta,
             pause_reason: paused.unwrap_or_else(|| row.pause_reason.clone()),
+            suspects,
         };
-        run_status_to_wire(row, live)
+        Ok(run_status_to_wire(row, live))
     }
 
     fn run_row(&self, id: u64) -> Result<RunRow, Status> {
@@ -205,7 +213,7 @@ impl v1::control_server::Control for ControlService {
             .filter(|x| method.is_none_or(|m| x.plan.method == m))
             .filter(|x| state.is_none_or(|s| x.state == s))
             .map(|x| self.status(x))
-            .collect();
+            .collect::<Result<_, _>>()?;
         Ok(Response::new(v1::ListRunsResponse { runs }))
     }
 
@@ -214,7 +222,7 @@ impl v1::control_server::Control for ControlService {
         req: Request<v1::GetRunRequest>,
     ) -> Result<Response<v1::RunStatus>, Status> {
         let id = need_id(req.get_ref().run_id, "run_id")?;
-        Ok(Response::new(self.status(&self.run_row(id)?)))
+        Ok(Response::new(self.status(&self.run_row(id)?)?))
     }
 
     type WatchRunStream = SummaryStream;
@@ -325,7 +333,7 @@ impl v1::control_server::Control for ControlService {
             )));
         }
         self.cancel(&row)?;
-        Ok(Response::new(self.status(&self.run_row(id)?)))
+        Ok(Response::new(self.status(&self.run_row(id)?)?))
     }
 
     async fn resume_run(
@@ -360,7 +368,7 @@ impl v1::control_server::Control for ControlService {
             }
         }
         self.master.pump();
-        Ok(Response::new(self.status(&self.run_row(id)?)))
+        Ok(Response::new(self.status(&self.run_row(id)?)?))
     }
 
     async fn cancel_experiment(
@@ -420,12 +428,28 @@ impl v1::control_server::Control for ControlService {
         if name.is_empty() {
             return Err(Status::invalid_argument("name must be set"));
         }
-        let released = self
+        let quarantined = self
             .master
             .sched
             .lock()
             .expect("scheduler lock")
-            .release(name);
+            .quarantined()
+            .any(|q| q.name == *name);
+        if quarantined {
+            // Stored first: a release that is not stored would be undone by
+            // the next restart.
+            self.master
+                .store
+                .release_quarantine(name)
+                .map_err(store_status)?;
+        }
+        let released = quarantined
+            && self
+                .master
+                .sched
+                .lock()
+                .expect("scheduler lock")
+                .release(name);
         if released {
             tracing::warn!(worker = %name, "quarantined worker released by an operator");
             self.master.pump();

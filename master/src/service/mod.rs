@@ -32,7 +32,7 @@ use tonic::transport::{Identity, Server, ServerTlsConfig};
 
 use crate::experiment::RunPlan;
 use crate::run::{Run, RunState, encode_results};
-use crate::scheduler::{Scheduler, SchedulerConfig};
+use crate::scheduler::{Completed, Scheduler, SchedulerConfig};
 use crate::store::{GenerationWrite, SnapshotWrite, StepWrite, Store, StoreError};
 use writer::Writer;
 
@@ -377,7 +377,12 @@ impl Master {
             .lock()
             .expect("scheduler lock")
             .take_completed(run_id);
-        let Some((mut run, results)) = taken else {
+        let Some(Completed {
+            mut run,
+            results,
+            contributors,
+        }) = taken
+        else {
             return;
         };
         let _applying = Applying::start(&self.applying);
@@ -423,6 +428,7 @@ impl Master {
             snapshot,
             state,
             evaluations_total: evaluations,
+            contributors,
         };
         // The next generation's wire genomes, encoded here rather than
         // under the scheduler's lock.
