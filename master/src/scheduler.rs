@@ -653,6 +653,9 @@ impl Scheduler {
             genomes: slot.genomes[batch.start..batch.end].to_vec(),
         };
         let generation = slot.generation;
+        if batch.audit.is_some() {
+            tracing::debug!(lease = lease_id, worker = %name, run = run_id, genome = batch.start, "audit leased");
+        }
         let w = self.workers.get_mut(&wid).expect("worker");
         if w.outbox
             .try_send(Ok(master_message(encoded::Body::Assign(assign))))

@@ -338,3 +338,56 @@ pub fn count(db: &Path, sql: &str) -> i64 {
     c.query_row(sql, [], |r| r.get::<_, i64>(0))
         .unwrap_or_else(|e| panic!("{sql}: {e}"))
 }
+
+/// A raw protocol client: a Work session whose messages the test writes by hand.
+pub struct RawWorker {
+    /// Messages to the master.
+    pub tx: tokio::sync::mpsc::Sender<proto::v1::WorkerMessage>,
+    /// Messages from the master.
+    pub rx: tonic::Streaming<proto::v1::MasterMessage>,
+}
+
+/// A worker message with this body.
+pub fn wm(body: proto::v1::worker_message::Body) -> proto::v1::WorkerMessage {
+    proto::v1::WorkerMessage { body: Some(body) }
+}
+
+/// Opens a Work session on 127.0.0.1:`port` with `first` (a Hello, or
+/// not, to test refusals) and waits for the Welcome.
+pub async fn raw_session(
+    port: u16,
+    first: proto::v1::WorkerMessage,
+    token: Option<&str>,
+) -> Result<RawWorker, tonic::Status> {
+    let mut c = proto::v1::work_client::WorkClient::connect(format!("http://127.0.0.1:{port}"))
+        .await
+        .unwrap();
+    let (tx, rx) = tokio::sync::mpsc::channel(16);
+    tx.send(first).await.unwrap();
+    let req = with_token(
+        tonic::Request::new(tokio_stream::wrappers::ReceiverStream::new(rx)),
+        token,
+    );
+    let mut stream = c.session(req).await?.into_inner();
+    match stream.message().await? {
+        Some(proto::v1::MasterMessage {
+            body: Some(proto::v1::master_message::Body::Welcome(_)),
+        }) => Ok(RawWorker { tx, rx: stream }),
+        other => panic!("expected Welcome, got {other:?}"),
+    }
+}
+
+/// The next Assign of a raw session (other messages are skipped).
+pub async fn next_assign(w: &mut RawWorker) -> proto::v1::Assign {
+    loop {
+        let m = tokio::time::timeout(Duration::from_secs(30), w.rx.message())
+            .await
+            .expect("an Assign in time");
+        if let Some(proto::v1::MasterMessage {
+            body: Some(proto::v1::master_message::Body::Assign(a)),
+        }) = m.unwrap()
+        {
+            return a;
+        }
+    }
+}

@@ -426,3 +426,169 @@ fn honest_workers_killed_and_restarted_under_audits_are_never_quarantined() {
     );
     assert_eq!(e2e::count(&db, "SELECT count(*) FROM quarantine"), 0);
 }
+
+#[test]
+fn audit_answers_with_a_stale_or_forged_lease_are_ignored_as_stale() {
+    // Two workers at rate 1: every genome one of them evaluates is audited
+    // by the other, so the hand-written one ("forger") is sent audits. It
+    // answers every lease three times with wrong bits (a lease it does not
+    // hold, one never issued, its own with a wrong attempt), then rightly.
+    let dir = TempDir::new("audits-forged");
+    let toml = experiment(&dir, 4, 40);
+    let reference = standalone_history(&dir, &toml, 2);
+    let (port, metrics) = (free_port(), free_port());
+    let db = dir.join("served.sqlite");
+    let listen = format!("127.0.0.1:{port}");
+    let metrics_addr = format!("127.0.0.1:{metrics}");
+    let _m = Proc::start_env(
+        "master",
+        &[
+            "serve",
+            "--listen",
+            &listen,
+            "--db",
+            db.to_str().unwrap(),
+            "--audit-rate",
+            "1",
+            "--metrics",
+            &metrics_addr,
+        ],
+        &dir.join("master.log"),
+        &[("RUST_LOG", "info,master::scheduler=debug")],
+    );
+    wait_until(Duration::from_secs(30), "the master to listen", || {
+        std::net::TcpStream::connect(("127.0.0.1", port)).is_ok()
+    });
+    let url = format!("http://127.0.0.1:{port}");
+    let _h1 = start_worker(&dir, port, "h1", &[]);
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    let mut w = rt
+        .block_on(raw_session(
+            port,
+            hello(
+                "forger",
+                &common::fingerprint::fingerprint(),
+                proto::PROTOCOL_VERSION,
+            ),
+            None,
+        ))
+        .unwrap();
+    wait_until(Duration::from_secs(30), "two workers", || {
+        workers(&url) >= 2
+    });
+    let o = run(
+        "master",
+        &["submit", toml.to_str().unwrap(), "--addr", &url],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let mut answered = 0u64;
+    let mut own = BTreeSet::new();
+    rt.block_on(async {
+        while runs_done(&db) != (1, 1) {
+            let m = match tokio::time::timeout(Duration::from_millis(200), w.rx.message()).await {
+                Err(_) => continue,
+                Ok(m) => m.expect("the session stays open"),
+            };
+            let Some(v1::MasterMessage {
+                body: Some(v1::master_message::Body::Assign(a)),
+            }) = m
+            else {
+                continue;
+            };
+            own.insert(a.lease_id);
+            let right = evaluate_assign(&a);
+            let mut wrong = right.clone();
+            for g in &mut wrong.evaluations {
+                let e = g.evaluation.as_mut().unwrap();
+                e.fitness = f64::from_bits(e.fitness.to_bits() ^ 1);
+            }
+            // Someone else's lease (ids are issued in order; skip its own).
+            let other = (1..)
+                .map(|d| a.lease_id + d)
+                .find(|id| !own.contains(id))
+                .unwrap();
+            let forged = [
+                v1::Result {
+                    lease_id: other,
+                    ..wrong.clone()
+                },
+                v1::Result {
+                    lease_id: a.lease_id + 1_000_000,
+                    ..wrong.clone()
+                },
+                v1::Result {
+                    attempt: a.attempt + 1,
+                    ..wrong.clone()
+                },
+            ];
+            for r in forged.into_iter().chain([right]) {
+                w.tx.send(wm(v1::worker_message::Body::Result(r)))
+                    .await
+                    .unwrap();
+            }
+            own.remove(&a.lease_id);
+            answered += 1;
+        }
+    });
+    assert_eq!(history(&db), reference, "no forged bits applied");
+    let text = metrics_text(metrics);
+    let text = if metric_value(&text, "mbh_generations_total") >= Some(4.0) {
+        text
+    } else {
+        wait_until(
+            Duration::from_secs(10),
+            "the finished run in the metrics",
+            || metric_value(&metrics_text(metrics), "mbh_generations_total") >= Some(4.0),
+        );
+        metrics_text(metrics)
+    };
+    let log = std::fs::read_to_string(dir.join("master.log")).unwrap();
+    let to_forger = log
+        .lines()
+        .filter(|l| l.contains("audit leased") && l.contains("worker=forger"))
+        .count();
+    assert!(to_forger > 0, "the forger was sent audits");
+    eprintln!("{answered} leases answered by the forger, {to_forger} of them audits");
+    assert!(
+        metric_value(&text, "mbh_stale_results_total") >= Some(3.0 * answered as f64),
+        "{text}"
+    );
+    for (name, value) in [
+        ("mbh_audits_disagreed_total", 0.0),
+        ("mbh_quarantines_total", 0.0),
+        ("mbh_invalid_results_total", 0.0),
+    ] {
+        assert_eq!(metric_value(&text, name), Some(value), "{name}: {text}");
+    }
+    assert_eq!(
+        metric_value(&text, "mbh_audits_agreed_total"),
+        metric_value(&text, "mbh_audits_sent_total")
+    );
+}
+
+/// A worker's right answer to an Assign, computed in this process.
+fn evaluate_assign(a: &v1::Assign) -> v1::Result {
+    let domain = proto::domain_from_wire(a.domain, "domain").unwrap();
+    let method = proto::method_from_wire(a.method, "method").unwrap();
+    let profile = proto::profile_from_wire(a.profile, "profile").unwrap();
+    let evaluations = a
+        .genomes
+        .iter()
+        .enumerate()
+        .map(|(i, g)| {
+            let g = proto::genome_from_wire(g, method, &common::genome::GenomeLimits::default())
+                .unwrap();
+            let e = common::evaluate::evaluate(&g, domain, method, profile, false).unwrap();
+            v1::GenomeResult {
+                index: i as u32,
+                evaluation: Some(proto::evaluation_to_wire(&e)),
+            }
+        })
+        .collect();
+    v1::Result {
+        lease_id: a.lease_id,
+        attempt: a.attempt,
+        evaluations,
+        busy_micros: 1000,
+    }
+}

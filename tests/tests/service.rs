@@ -8,8 +8,6 @@ use std::time::Duration;
 
 use e2e::*;
 use proto::{PROTOCOL_VERSION, v1};
-use tokio::sync::mpsc;
-use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Code, Request};
 
 /// The experiment: 2 methods x 2 runs x 10 generations of the dual task.
@@ -192,50 +190,6 @@ fn grpcurl_lists_services_and_calls_get_run_and_health() {
     assert_eq!(health["status"], "SERVING");
     let methods = g(&[&addr, "describe", "mbhyperneat.v1.Control"]);
     assert!(methods.contains("rpc WatchRun"), "{methods}");
-}
-
-/// A raw protocol client: a Work session whose messages the test writes by hand.
-struct RawWorker {
-    tx: mpsc::Sender<v1::WorkerMessage>,
-    rx: tonic::Streaming<v1::MasterMessage>,
-}
-
-fn wm(body: v1::worker_message::Body) -> v1::WorkerMessage {
-    v1::WorkerMessage { body: Some(body) }
-}
-
-async fn raw_session(
-    port: u16,
-    first: v1::WorkerMessage,
-    token: Option<&str>,
-) -> Result<RawWorker, tonic::Status> {
-    let mut c = v1::work_client::WorkClient::connect(format!("http://127.0.0.1:{port}"))
-        .await
-        .unwrap();
-    let (tx, rx) = mpsc::channel(16);
-    tx.send(first).await.unwrap();
-    let req = with_token(Request::new(ReceiverStream::new(rx)), token);
-    let mut stream = c.session(req).await?.into_inner();
-    match stream.message().await? {
-        Some(v1::MasterMessage {
-            body: Some(v1::master_message::Body::Welcome(_)),
-        }) => Ok(RawWorker { tx, rx: stream }),
-        other => panic!("expected Welcome, got {other:?}"),
-    }
-}
-
-async fn next_assign(w: &mut RawWorker) -> v1::Assign {
-    loop {
-        let m = tokio::time::timeout(Duration::from_secs(30), w.rx.message())
-            .await
-            .expect("an Assign in time");
-        if let Some(v1::MasterMessage {
-            body: Some(v1::master_message::Body::Assign(a)),
-        }) = m.unwrap()
-        {
-            return a;
-        }
-    }
 }
 
 fn counts(db: &Path) -> (i64, i64, i64) {
