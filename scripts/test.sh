@@ -10,7 +10,9 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-step() { printf '\n==> %s\n' "$*"; }
+# Each step prints the suite's elapsed time, so a slow CI run shows where
+# its time went.
+step() { printf '\n==> %s (at %dm%02ds)\n' "$*" $((SECONDS / 60)) $((SECONDS % 60)); }
 
 step "test tools"
 if ! command -v grpcurl >/dev/null 2>&1; then
@@ -74,3 +76,4 @@ cargo bench -p common --bench evaluate -- --test >/dev/null
 scripts/callgrind.sh 1 >/dev/null
 scripts/scaling.sh >/dev/null
 echo "benches ok"
+step "all passed"
