@@ -231,10 +231,16 @@ CREATE TABLE results (
 /// Schema version 3: the champion CPPN's size and the species' sizes per
 /// generation (`species_sizes` is JSON `[[id, size], ...]`, empty text for
 /// rows stored before version 3).
+/// The champion's size is in its stored genome JSON, so older rows gain it;
+/// the species' sizes were not stored, so older rows keep none.
 const GENERATION_DETAIL: &str = "
 ALTER TABLE generations ADD COLUMN champion_neurons INTEGER NOT NULL DEFAULT 0;
 ALTER TABLE generations ADD COLUMN champion_links INTEGER NOT NULL DEFAULT 0;
 ALTER TABLE generations ADD COLUMN species_sizes TEXT NOT NULL DEFAULT '';
+UPDATE generations SET
+    champion_neurons = coalesce(json_array_length(champion_genome, '$.neurons'), 0),
+    champion_links = coalesce(json_array_length(champion_genome, '$.links'), 0)
+ WHERE json_valid(champion_genome);
 ";
 
 /// Schema version 4: the worker names an audit quarantined (they get no
@@ -253,6 +259,20 @@ CREATE TABLE contributions (
     at_ms INTEGER NOT NULL, PRIMARY KEY (run_id, step)) WITHOUT ROWID;
 ALTER TABLE quarantine ADD COLUMN released_ms INTEGER;
 ";
+
+/// Each schema version after the first with the SQL that makes it from the
+/// one before, in order. A new database runs [`SCHEMA`] and then all of
+/// them; an older one, those after its version, one transaction each. (A
+/// version-1 checkpoint is the full state at its generation, so version 2's
+/// empty log continues it; steps stored before version 5 have no
+/// contributors, so a worker quarantined later lists none of them.)
+const MIGRATIONS: [(i64, &str); 4] = [
+    (2, RESULTS_TABLE),
+    (3, GENERATION_DETAIL),
+    (4, QUARANTINE_TABLE),
+    (5, CONTRIBUTIONS_TABLE),
+];
+const _: () = assert!(MIGRATIONS[MIGRATIONS.len() - 1].0 == SCHEMA_VERSION);
 
 /// A quarantined worker's results in a run's applied generations.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -351,11 +371,9 @@ impl Store {
             .map_err(self.err())?;
         if tables == 0 {
             conn.execute_batch(SCHEMA).map_err(self.err())?;
-            conn.execute_batch(RESULTS_TABLE).map_err(self.err())?;
-            conn.execute_batch(GENERATION_DETAIL).map_err(self.err())?;
-            conn.execute_batch(QUARANTINE_TABLE).map_err(self.err())?;
-            conn.execute_batch(CONTRIBUTIONS_TABLE)
-                .map_err(self.err())?;
+            for (_, sql) in MIGRATIONS {
+                conn.execute_batch(sql).map_err(self.err())?;
+            }
             conn.execute(
                 "INSERT INTO meta (key, value) VALUES ('schema_version', ?1)",
                 [SCHEMA_VERSION.to_string()],
@@ -388,52 +406,12 @@ impl Store {
                 expected: SCHEMA_VERSION,
             });
         }
-        // Migrations from `found` up to SCHEMA_VERSION, one transaction each.
-        if found < 2 {
-            // A version-1 checkpoint is the full state at its generation, so
-            // an empty log continues it.
+        for (version, sql) in MIGRATIONS.into_iter().filter(|&(v, _)| found < v) {
             let tx = conn.transaction().map_err(self.err())?;
-            tx.execute_batch(RESULTS_TABLE).map_err(self.err())?;
+            tx.execute_batch(sql).map_err(self.err())?;
             tx.execute(
-                "UPDATE meta SET value = '2' WHERE key = 'schema_version'",
-                [],
-            )
-            .map_err(self.err())?;
-            tx.commit().map_err(self.err())?;
-        }
-        if found < 3 {
-            // The champion's size is in its stored genome JSON; the species'
-            // sizes were not stored, so older rows keep none.
-            let tx = conn.transaction().map_err(self.err())?;
-            tx.execute_batch(GENERATION_DETAIL).map_err(self.err())?;
-            tx.execute_batch(
-                "UPDATE generations SET
-                    champion_neurons = coalesce(json_array_length(champion_genome, '$.neurons'), 0),
-                    champion_links = coalesce(json_array_length(champion_genome, '$.links'), 0)
-                 WHERE json_valid(champion_genome);
-                 UPDATE meta SET value = '3' WHERE key = 'schema_version';",
-            )
-            .map_err(self.err())?;
-            tx.commit().map_err(self.err())?;
-        }
-        if found < 4 {
-            let tx = conn.transaction().map_err(self.err())?;
-            tx.execute_batch(QUARANTINE_TABLE).map_err(self.err())?;
-            tx.execute(
-                "UPDATE meta SET value = '4' WHERE key = 'schema_version'",
-                [],
-            )
-            .map_err(self.err())?;
-            tx.commit().map_err(self.err())?;
-        }
-        if found < 5 {
-            // Steps stored before version 5 have no contributors: a worker
-            // quarantined later lists none of them.
-            let tx = conn.transaction().map_err(self.err())?;
-            tx.execute_batch(CONTRIBUTIONS_TABLE).map_err(self.err())?;
-            tx.execute(
-                "UPDATE meta SET value = '5' WHERE key = 'schema_version'",
-                [],
+                "UPDATE meta SET value = ?1 WHERE key = 'schema_version'",
+                [version.to_string()],
             )
             .map_err(self.err())?;
             tx.commit().map_err(self.err())?;
