@@ -27,6 +27,44 @@ fn experiment(dir: &TempDir, generations: u32, population: u32) -> PathBuf {
     p
 }
 
+/// `master serve` at `audit_rate` with its metrics, `env` added to its
+/// environment; it logs to `master.log`.
+struct Served {
+    master: Proc,
+    port: u16,
+    metrics: u16,
+    db: PathBuf,
+    url: String,
+}
+
+fn serve(dir: &TempDir, audit_rate: &str, env: &[(&str, &str)]) -> Served {
+    let (port, metrics) = (free_port(), free_port());
+    let db = dir.join("served.sqlite");
+    let (listen, metrics_addr) = (format!("127.0.0.1:{port}"), format!("127.0.0.1:{metrics}"));
+    let args = [
+        "serve",
+        "--listen",
+        &listen,
+        "--db",
+        db.to_str().unwrap(),
+        "--audit-rate",
+        audit_rate,
+        "--metrics",
+        &metrics_addr,
+    ];
+    let master = Proc::start_env("master", &args, &dir.join("master.log"), env);
+    wait_until(Duration::from_secs(30), "the master to listen", || {
+        std::net::TcpStream::connect(("127.0.0.1", port)).is_ok()
+    });
+    Served {
+        master,
+        port,
+        metrics,
+        db,
+        url: format!("http://127.0.0.1:{port}"),
+    }
+}
+
 /// A served master with a liar (`MBH_FAULT_FLIP_FITNESS=flip_every`) and
 /// two honest workers, `h1` and `h2`.
 struct Cluster {
@@ -43,17 +81,13 @@ impl Cluster {
     /// first worker's pipeline first, so it evaluates most of the first
     /// generation. Otherwise it connects last.
     fn start(dir: &TempDir, audit_rate: &str, flip_every: &str, liar_first: bool) -> Cluster {
-        let (port, metrics) = (free_port(), free_port());
-        let db = dir.join("served.sqlite");
-        let metrics_addr = format!("127.0.0.1:{metrics}");
-        let master = start_master(
-            dir,
+        let Served {
+            master,
             port,
-            &db,
-            &["--audit-rate", audit_rate, "--metrics", &metrics_addr],
-            "master.log",
-        );
-        let url = format!("http://127.0.0.1:{port}");
+            metrics,
+            db,
+            url,
+        } = serve(dir, audit_rate, &[]);
         let liar = || {
             Proc::start_env(
                 "worker",
@@ -358,20 +392,16 @@ fn honest_workers_killed_and_restarted_under_audits_are_never_quarantined() {
     let dir = TempDir::new("audits-honest");
     let toml = experiment(&dir, 300, 100);
     let reference = standalone_history(&dir, &toml, 2);
-    let (port, metrics) = (free_port(), free_port());
-    let db = dir.join("served.sqlite");
-    let metrics_addr = format!("127.0.0.1:{metrics}");
-    let _m = start_master(
-        &dir,
+    let Served {
+        master: _m,
         port,
-        &db,
-        &["--audit-rate", "0.1", "--metrics", &metrics_addr],
-        "master.log",
-    );
+        metrics,
+        db,
+        url,
+    } = serve(&dir, "0.1", &[]);
     let mut workers: Vec<Proc> = (0..3)
         .map(|i| start_worker(&dir, port, &format!("w{i}-0"), &[]))
         .collect();
-    let url = format!("http://127.0.0.1:{port}");
     let o = run(
         "master",
         &["submit", toml.to_str().unwrap(), "--addr", &url],
@@ -436,30 +466,13 @@ fn audit_answers_with_a_stale_or_forged_lease_are_ignored_as_stale() {
     let dir = TempDir::new("audits-forged");
     let toml = experiment(&dir, 4, 40);
     let reference = standalone_history(&dir, &toml, 2);
-    let (port, metrics) = (free_port(), free_port());
-    let db = dir.join("served.sqlite");
-    let listen = format!("127.0.0.1:{port}");
-    let metrics_addr = format!("127.0.0.1:{metrics}");
-    let _m = Proc::start_env(
-        "master",
-        &[
-            "serve",
-            "--listen",
-            &listen,
-            "--db",
-            db.to_str().unwrap(),
-            "--audit-rate",
-            "1",
-            "--metrics",
-            &metrics_addr,
-        ],
-        &dir.join("master.log"),
-        &[("RUST_LOG", "info,master::scheduler=debug")],
-    );
-    wait_until(Duration::from_secs(30), "the master to listen", || {
-        std::net::TcpStream::connect(("127.0.0.1", port)).is_ok()
-    });
-    let url = format!("http://127.0.0.1:{port}");
+    let Served {
+        master: _m,
+        port,
+        metrics,
+        db,
+        url,
+    } = serve(&dir, "1", &[("RUST_LOG", "info,master::scheduler=debug")]);
     let _h1 = start_worker(&dir, port, "h1", &[]);
     let rt = tokio::runtime::Runtime::new().unwrap();
     let mut w = rt
