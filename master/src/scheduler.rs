@@ -238,8 +238,7 @@ pub struct Counters {
     pub generations_applied: u64,
 }
 
-/// A quarantined worker name: why, and the runs and generations not yet
-/// applied whose results from it were evaluated again.
+/// A quarantined worker name, and why.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Quarantine {
     /// The worker name.
@@ -371,17 +370,32 @@ impl Scheduler {
 
     /// Ends a live lease without requeueing its batch, and tells its worker.
     fn revoke(&mut self, lease_id: u64) {
-        if let Some(l) = self.leases.remove(&lease_id)
-            && let Some(w) = self.workers.get_mut(&l.worker)
+        self.send_revoke(lease_id);
+        self.end_lease(lease_id);
+    }
+
+    /// Tells a live lease's worker that the lease is revoked.
+    fn send_revoke(&self, lease_id: u64) {
+        if let Some(l) = self.leases.get(&lease_id)
+            && let Some(w) = self.workers.get(&l.worker)
         {
-            w.in_flight -= l.batch.end - l.batch.start;
-            w.leases.remove(&lease_id);
             let _ = w
                 .outbox
                 .try_send(Ok(master_message(encoded::Body::Revoke(v1::Revoke {
                     lease_id,
                 }))));
         }
+    }
+
+    /// Removes a live lease, and its genomes from its worker's in-flight
+    /// count.
+    fn end_lease(&mut self, lease_id: u64) -> Option<Lease> {
+        let l = self.leases.remove(&lease_id)?;
+        if let Some(w) = self.workers.get_mut(&l.worker) {
+            w.in_flight -= l.batch.end - l.batch.start;
+            w.leases.remove(&lease_id);
+        }
+        Some(l)
     }
 
     /// Pauses a run (no new leases) with a reason.
@@ -499,11 +513,7 @@ impl Scheduler {
     }
 
     fn requeue(&mut self, lease_id: u64, failed_on: Option<u64>) -> Option<u64> {
-        let l = self.leases.remove(&lease_id)?;
-        if let Some(w) = self.workers.get_mut(&l.worker) {
-            w.in_flight -= l.batch.end - l.batch.start;
-            w.leases.remove(&lease_id);
-        }
+        let l = self.end_lease(lease_id)?;
         self.counters.requeues += 1;
         let slot = self.runs.get_mut(&l.run)?;
         if slot.generation != l.generation {
@@ -935,15 +945,7 @@ impl Scheduler {
             .flat_map(|w| w.leases.iter().copied())
             .collect();
         for lease_id in leases {
-            if let Some(l) = self.leases.get(&lease_id)
-                && let Some(w) = self.workers.get(&l.worker)
-            {
-                let _ = w
-                    .outbox
-                    .try_send(Ok(master_message(encoded::Body::Revoke(v1::Revoke {
-                        lease_id,
-                    }))));
-            }
+            self.send_revoke(lease_id);
             self.requeue(lease_id, None);
         }
         let mut redone = 0;
