@@ -68,12 +68,15 @@ fn serve(dir: &TempDir, audit_rate: &str, env: &[(&str, &str)]) -> Served {
 /// A served master with a liar (`MBH_FAULT_FLIP_FITNESS=flip_every`) and
 /// two honest workers, `h1` and `h2`.
 struct Cluster {
-    master: Proc,
+    served: Served,
     _workers: Vec<Proc>,
-    port: u16,
-    metrics: u16,
-    db: PathBuf,
-    url: String,
+}
+
+impl std::ops::Deref for Cluster {
+    type Target = Served;
+    fn deref(&self) -> &Served {
+        &self.served
+    }
 }
 
 impl Cluster {
@@ -81,17 +84,12 @@ impl Cluster {
     /// first worker's pipeline first, so it evaluates most of the first
     /// generation. Otherwise it connects last.
     fn start(dir: &TempDir, audit_rate: &str, flip_every: &str, liar_first: bool) -> Cluster {
-        let Served {
-            master,
-            port,
-            metrics,
-            db,
-            url,
-        } = serve(dir, audit_rate, &[]);
+        let served = serve(dir, audit_rate, &[]);
+        let (port, url) = (served.port, served.url.as_str());
         let liar = || {
             Proc::start_env(
                 "worker",
-                &["connect", &url, "--slots", "1", "--name", "liar"],
+                &["connect", url, "--slots", "1", "--name", "liar"],
                 &dir.join("liar.log"),
                 &[("MBH_FAULT_FLIP_FITNESS", flip_every)],
             )
@@ -99,34 +97,35 @@ impl Cluster {
         let mut procs = Vec::new();
         if liar_first {
             procs.push(liar());
-            wait_until(Duration::from_secs(30), "the liar", || workers(&url) >= 1);
+            wait_until(Duration::from_secs(30), "the liar", || workers(url) >= 1);
         }
         procs.extend(["h1", "h2"].iter().map(|n| start_worker(dir, port, n, &[])));
         wait_until(Duration::from_secs(30), "two honest workers", || {
-            workers(&url) >= procs.len()
+            workers(url) >= procs.len()
         });
         if !liar_first {
             procs.push(liar());
         }
         wait_until(Duration::from_secs(30), "three workers", || {
-            workers(&url) >= 3
+            workers(url) >= 3
         });
         Cluster {
-            master,
+            served,
             _workers: procs,
-            port,
-            metrics,
-            db,
-            url,
         }
     }
+}
 
+impl Served {
     fn submit(&self, toml: &std::path::Path) {
         let o = run(
             "master",
             &["submit", toml.to_str().unwrap(), "--addr", &self.url],
         );
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+
+    fn wait_done(&self) {
         wait_until(Duration::from_secs(300), "the run to finish", || {
             runs_done(&self.db) == (1, 1)
         });
@@ -231,6 +230,7 @@ fn a_worker_that_flips_every_fitness_bit_is_caught_in_the_first_generation() {
     let reference = standalone_history(&dir, &toml, 2);
     let c = Cluster::start(&dir, "0.2", "1", true);
     c.submit(&toml);
+    c.wait_done();
     assert_eq!(history(&c.db), reference, "only honest bits were applied");
     let text = c.final_metrics(12);
     assert_eq!(
@@ -257,7 +257,10 @@ fn a_worker_that_flips_every_fitness_bit_is_caught_in_the_first_generation() {
         count(&db, "SELECT count(*) FROM quarantine WHERE name = 'liar'") == 1
     });
     let Cluster {
-        master, port, url, ..
+        served: Served {
+            master, port, url, ..
+        },
+        ..
     } = c;
     drop(master);
     let m = start_master(&dir, port, &db, &[], "master-2.log");
@@ -308,6 +311,7 @@ fn a_worker_wrong_once_in_twenty_is_caught_within_the_bound_and_its_generations_
     let reference = standalone_history(&dir, &toml, 2);
     let c = Cluster::start(&dir, &RATE.to_string(), "20", false);
     c.submit(&toml);
+    c.wait_done();
     let text = c.final_metrics(generations);
     assert_eq!(
         metric_value(&text, "mbh_quarantines_total"),
@@ -392,21 +396,12 @@ fn honest_workers_killed_and_restarted_under_audits_are_never_quarantined() {
     let dir = TempDir::new("audits-honest");
     let toml = experiment(&dir, 300, 100);
     let reference = standalone_history(&dir, &toml, 2);
-    let Served {
-        master: _m,
-        port,
-        metrics,
-        db,
-        url,
-    } = serve(&dir, "0.1", &[]);
+    let m = serve(&dir, "0.1", &[]);
+    let (port, db) = (m.port, m.db.clone());
     let mut workers: Vec<Proc> = (0..3)
         .map(|i| start_worker(&dir, port, &format!("w{i}-0"), &[]))
         .collect();
-    let o = run(
-        "master",
-        &["submit", toml.to_str().unwrap(), "--addr", &url],
-    );
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    m.submit(&toml);
     // Kills at fixed intervals (a splitmix schedule would do as well: what
     // matters is that audits are in flight when a worker dies).
     let mut z: u64 = 19;
@@ -423,23 +418,13 @@ fn honest_workers_killed_and_restarted_under_audits_are_never_quarantined() {
         workers[i].kill();
         workers[i] = start_worker(&dir, port, &format!("w{i}-{kill}"), &[]);
     }
-    wait_until(Duration::from_secs(300), "the run to finish", || {
-        runs_done(&db) == (1, 1)
-    });
+    m.wait_done();
     assert_eq!(
         history(&db),
         reference,
         "the history under audits and kills"
     );
-    wait_until(
-        Duration::from_secs(10),
-        "the finished run in the metrics",
-        || {
-            metric_value(&metrics_text(metrics), "mbh_generations_total")
-                .is_some_and(|v| v >= 300.0)
-        },
-    );
-    let text = metrics_text(metrics);
+    let text = m.final_metrics(300);
     assert_eq!(
         metric_value(&text, "mbh_quarantines_total"),
         Some(0.0),
@@ -466,13 +451,8 @@ fn audit_answers_with_a_stale_or_forged_lease_are_ignored_as_stale() {
     let dir = TempDir::new("audits-forged");
     let toml = experiment(&dir, 4, 40);
     let reference = standalone_history(&dir, &toml, 2);
-    let Served {
-        master: _m,
-        port,
-        metrics,
-        db,
-        url,
-    } = serve(&dir, "1", &[("RUST_LOG", "info,master::scheduler=debug")]);
+    let m = serve(&dir, "1", &[("RUST_LOG", "info,master::scheduler=debug")]);
+    let (port, db) = (m.port, m.db.clone());
     let _h1 = start_worker(&dir, port, "h1", &[]);
     let rt = tokio::runtime::Runtime::new().unwrap();
     let mut w = rt
@@ -487,13 +467,9 @@ fn audit_answers_with_a_stale_or_forged_lease_are_ignored_as_stale() {
         ))
         .unwrap();
     wait_until(Duration::from_secs(30), "two workers", || {
-        workers(&url) >= 2
+        workers(&m.url) >= 2
     });
-    let o = run(
-        "master",
-        &["submit", toml.to_str().unwrap(), "--addr", &url],
-    );
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    m.submit(&toml);
     let mut answered = 0u64;
     let mut own = BTreeSet::new();
     rt.block_on(async {
@@ -544,17 +520,7 @@ fn audit_answers_with_a_stale_or_forged_lease_are_ignored_as_stale() {
         }
     });
     assert_eq!(history(&db), reference, "no forged bits applied");
-    let text = metrics_text(metrics);
-    let text = if metric_value(&text, "mbh_generations_total") >= Some(4.0) {
-        text
-    } else {
-        wait_until(
-            Duration::from_secs(10),
-            "the finished run in the metrics",
-            || metric_value(&metrics_text(metrics), "mbh_generations_total") >= Some(4.0),
-        );
-        metrics_text(metrics)
-    };
+    let text = m.final_metrics(4);
     let log = std::fs::read_to_string(dir.join("master.log")).unwrap();
     let to_forger = log
         .lines()
