@@ -129,6 +129,8 @@ def main():
         domain = domains[0]
     if domain not in PAPER_ORDER:
         fail(f"unknown domain {domain!r}: one of {sorted(PAPER_ORDER)}")
+    if domain not in domains:
+        fail(f"{out} has no {domain} results (it holds {', '.join(domains) or 'none'})")
     methods = [m for m in methods if m["domain"] == domain]
     tests = [t for t in tests if t["domain"] == domain]
     ours = [m["method"] for m in sorted(methods, key=lambda m: int(m["rank_worst_first"]))]

@@ -60,6 +60,12 @@ fi
 step "goldens with the platform libm (--no-default-features)"
 cargo test -p common --release --no-default-features --test golden --test change_detectors
 
+step "committed results: scripts/compare-paper.py reads every report in docs/results"
+for dir in docs/results/*/; do
+    python3 scripts/compare-paper.py "$dir" >/dev/null
+done
+echo "compare-paper ok"
+
 step "compose cluster in Docker (deploy/test-compose.sh; skips without Docker)"
 bash deploy/test-compose.sh
 
