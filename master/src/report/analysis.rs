@@ -40,6 +40,14 @@ pub fn fitness_range(domain: Domain) -> (f64, Option<f64>) {
     }
 }
 
+/// The fitness a run has "solved" its domain at: the experiment's stop
+/// fitness if it has one, else the maximum of a domain that scores at most
+/// 1 (dual task, two rooms). The patrol domains have no maximum, so without
+/// a stop fitness nothing counts as solved there (`None`).
+pub fn solved_goal(domain: Domain, stop_at_fitness: Option<f64>) -> Option<f64> {
+    stop_at_fitness.or(fitness_range(domain).1)
+}
+
 /// One method's curve in one domain.
 #[derive(Debug, Clone, Serialize)]
 pub struct Curve {
@@ -150,8 +158,9 @@ pub struct MethodSummary {
     pub mean: f64,
     /// Median of the measure.
     pub median: f64,
-    /// Runs whose champion reached fitness 1 (dual task) or the stop fitness.
-    pub solved: usize,
+    /// Runs whose champion reached the goal of [`solved_goal`]; `None` where
+    /// there is no goal (a patrol domain without a stop fitness).
+    pub solved: Option<usize>,
     /// Mean modules of the final champions.
     pub mean_modules: f64,
     /// Mean brains used (at least one step).
@@ -406,14 +415,12 @@ fn analyse_domain(data: &ExperimentData, domain: Domain, species_replicate: u32)
             let mine: Vec<&RunFinal> = finals.iter().filter(|f| f.method == m).collect();
             let v = sample(m);
             let n = mine.len().max(1) as f64;
-            let solved = runs
-                .iter()
-                .filter(|r| r.method == m)
-                .filter(|r| {
-                    let goal = data.stop_at_fitness.unwrap_or(DUAL_TASK_SOLVED);
-                    r.history.iter().any(|g| g.champion_fitness >= goal)
-                })
-                .count();
+            let solved = solved_goal(domain, data.stop_at_fitness).map(|goal| {
+                runs.iter()
+                    .filter(|r| r.method == m)
+                    .filter(|r| r.history.iter().any(|g| g.champion_fitness >= goal))
+                    .count()
+            });
             MethodSummary {
                 method: m,
                 runs: mine.len(),
@@ -480,5 +487,15 @@ mod tests {
         assert_eq!(m, 3.0);
         assert!((lo - (3.0 - h)).abs() < 1e-9 && (hi - (3.0 + h)).abs() < 1e-9);
         assert_eq!(mean_band(&[7.0]), (7.0, 7.0, 7.0));
+    }
+
+    #[test]
+    fn only_a_domain_with_a_maximum_or_a_stop_fitness_has_a_goal() {
+        assert_eq!(solved_goal(Domain::DualTask, None), Some(1.0));
+        assert_eq!(solved_goal(Domain::TwoRooms, None), Some(1.0));
+        assert_eq!(solved_goal(Domain::TeamPatrol, None), None);
+        assert_eq!(solved_goal(Domain::LonePatrol, None), None);
+        assert_eq!(solved_goal(Domain::LonePatrol, Some(5500.0)), Some(5500.0));
+        assert_eq!(solved_goal(Domain::DualTask, Some(0.9)), Some(0.9));
     }
 }

@@ -156,7 +156,7 @@ fn domain_section(h: &mut String, a: &DomainAnalysis, f: &DomainFigures) {
             m.done,
             number(a.measure, m.mean),
             number(a.measure, m.median),
-            m.solved,
+            m.solved.map_or("&ndash;".to_string(), |n| n.to_string()),
             m.mean_modules,
             m.mean_brains_used,
             m.mean_brains_used_5pct,

@@ -251,7 +251,7 @@ fn methods_csv(domains: &[DomainAnalysis]) -> String {
                 m.done,
                 m.mean,
                 m.median,
-                m.solved,
+                m.solved.map_or(String::new(), |n| n.to_string()),
                 m.mean_modules,
                 m.mean_brains_used,
                 m.mean_brains_used_5pct,
