@@ -17,9 +17,10 @@ evaluation and the master's 1% audit adds a few (measured: team patrol,
 (default 1.07) is what an experiment measured over this estimate: lone
 patrol ran at 1,210 evaluations/s on two workers where the bench's mean
 rate predicted 1,130, team patrol at 722 for 652 (evolved genomes are
-cheaper than the bench's random ones; docs/results/README.md). Runs are filled before generations (the
-issue's rule): at least --min-runs (5), at most --max-runs (30, the
-paper's), and if even the minimum does not fit, it says so.
+cheaper than the bench's random ones), two rooms at 3,395 for 3,190
+(docs/results/README.md). Runs are filled before generations (the issue's
+rule): at least --min-runs (5), at most --max-runs (30, the paper's), and
+if even the minimum does not fit, it says so.
 """
 import argparse
 import json
