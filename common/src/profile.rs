@@ -12,6 +12,7 @@ use std::fmt::Debug;
 use std::ops::{Add, Div, Mul, Neg, Sub};
 
 use crate::cppn::QUERY_LANES;
+use crate::domain::Body;
 use crate::genome::Activation;
 use crate::math;
 use crate::math::lanes::{self, EXP_BATCH};
@@ -281,6 +282,13 @@ pub trait Profile: Copy + Default + Debug + Send + Sync + 'static {
     /// The index of the pie slice (0 front, 1 right, 2 back, 3 left) that
     /// holds goal g seen from p with heading h (`docs/spec/domains.md` section 3).
     fn pie_slice(g: Point, p: Point, h: f64) -> usize;
+    /// [`Profile::pie_slice`] of the body's position and heading, bit for
+    /// bit, taking any sine and cosine it needs from the body's memo (which
+    /// the move fills in its lanes).
+    #[inline]
+    fn pie_slice_of(g: Point, body: &mut Body) -> usize {
+        Self::pie_slice(g, body.pos(), body.h)
+    }
     /// The pie target of step 1, if the profile overrides it:
     /// `original` uses (395, 184) in the dual task, (100, 100) in two rooms.
     fn first_step_pie_target(two_rooms: bool) -> Option<Point>;
@@ -446,6 +454,55 @@ pub fn original_pie_estimate(q: f32, x_positive: bool) -> Option<usize> {
     } else {
         3
     })
+}
+
+/// The angle `original`'s pie slice rotates the goal by: `f32(-h)`.
+#[inline]
+fn original_pie_angle(h: f64) -> f64 {
+    (-h as f32) as f64
+}
+
+/// `original`'s pie slice of goal g from p, given `(sin a, cos a)` of the
+/// rotation [`original_pie_angle`] of the heading.
+#[inline(always)]
+fn original_pie_slice(g: Point, p: Point, (sa, ca): (f64, f64)) -> usize {
+    let ox = g.0.trunc() - p.0;
+    let oy = g.1.trunc() - p.1;
+    let x = ca * ox - sa * oy;
+    let y = sa * ox + ca * oy;
+    let x = ((x + p.0) - (p.0 as f32) as f64) as f32;
+    let y = ((y + p.1) - (p.1 as f32) as f64) as f32;
+    let ang: f32 = if x == 0.0 {
+        if y > 0.0 { 90.0 } else { 270.0 }
+    } else {
+        let q = y / x;
+        if let Some(slice) = original_pie_estimate(q, x > 0.0) {
+            return slice;
+        }
+        let mut ang = (math::atan(q as f64) / ORIGINAL_PI_BEARING * 180.0) as f32;
+        // Written as in the spec: NaN (not > 0) also adds 180.
+        #[allow(clippy::neg_cmp_op_on_partial_ord)]
+        if !(x > 0.0) {
+            ang += 180.0f32;
+        }
+        ang
+    };
+    // Slices [lo, hi) in order front, right, back, left; front is [315, 405).
+    const SLICES: [(f32, f32); 4] = [
+        (315.0, 405.0),
+        (45.0, 135.0),
+        (135.0, 225.0),
+        (225.0, 315.0),
+    ];
+    let wide = ang as f64 + 360.0;
+    for (i, &(lo, hi)) in SLICES.iter().enumerate() {
+        if (lo <= ang && ang < hi) || (lo as f64 <= wide && wide < hi as f64) {
+            return i;
+        }
+    }
+    // Unreachable for finite inputs (exactly one slice holds); a NaN
+    // bearing turns on no slice in the original, signalled by 4.
+    4
 }
 
 /// The `corrected` pie slice without CORE-MATH's `atan2`, when it is sure:
@@ -632,46 +689,13 @@ impl Profile for Original {
     /// The original's rotation-and-atan bearing (`docs/spec/domains.md` section 3).
     #[inline]
     fn pie_slice(g: Point, p: Point, h: f64) -> usize {
-        let a = (-h as f32) as f64;
-        let ox = g.0.trunc() - p.0;
-        let oy = g.1.trunc() - p.1;
         // One CORE-MATH sincos: the bits of the separate sin and cos calls.
-        let (sa, ca) = math::sin_cos(a);
-        let x = ca * ox - sa * oy;
-        let y = sa * ox + ca * oy;
-        let x = ((x + p.0) - (p.0 as f32) as f64) as f32;
-        let y = ((y + p.1) - (p.1 as f32) as f64) as f32;
-        let ang: f32 = if x == 0.0 {
-            if y > 0.0 { 90.0 } else { 270.0 }
-        } else {
-            let q = y / x;
-            if let Some(slice) = original_pie_estimate(q, x > 0.0) {
-                return slice;
-            }
-            let mut ang = (math::atan(q as f64) / ORIGINAL_PI_BEARING * 180.0) as f32;
-            // Written as in the spec: NaN (not > 0) also adds 180.
-            #[allow(clippy::neg_cmp_op_on_partial_ord)]
-            if !(x > 0.0) {
-                ang += 180.0f32;
-            }
-            ang
-        };
-        // Slices [lo, hi) in order front, right, back, left; front is [315, 405).
-        const SLICES: [(f32, f32); 4] = [
-            (315.0, 405.0),
-            (45.0, 135.0),
-            (135.0, 225.0),
-            (225.0, 315.0),
-        ];
-        let wide = ang as f64 + 360.0;
-        for (i, &(lo, hi)) in SLICES.iter().enumerate() {
-            if (lo <= ang && ang < hi) || (lo as f64 <= wide && wide < hi as f64) {
-                return i;
-            }
-        }
-        // Unreachable for finite inputs (exactly one slice holds); a NaN
-        // bearing turns on no slice in the original, signalled by 4.
-        4
+        original_pie_slice(g, p, math::sin_cos(original_pie_angle(h)))
+    }
+    #[inline]
+    fn pie_slice_of(g: Point, body: &mut Body) -> usize {
+        let sc = body.aux_sin_cos(original_pie_angle);
+        original_pie_slice(g, body.pos(), sc)
     }
     fn first_step_pie_target(two_rooms: bool) -> Option<Point> {
         Some(if two_rooms {

@@ -76,8 +76,7 @@ impl MazeRobot {
             (RANGE, RADIUS, RANGE_SCALE),
             inputs,
         );
-        let p = body.pos();
-        let on = P::pie_slice(goal, p, body.h);
+        let on = P::pie_slice_of(goal, body);
         for k in 0..PIE_SLICES {
             inputs[RANGEFINDERS + k] = if k == on { P::Net::ONE } else { P::Net::ZERO };
         }

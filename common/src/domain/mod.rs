@@ -41,8 +41,8 @@ pub fn range_input<N: Scalar>(d: f64, radius: f64, scale: f64) -> N {
 /// Most rangefinders of any robot (the patrol robot's six, `docs/spec/domains.md` section 2).
 pub const MAX_RANGEFINDERS: usize = 6;
 const _: () = assert!(
-    MAX_RANGEFINDERS < lanes::SINCOS_BATCH,
-    "one lane batch holds the move's angle and a ray fan"
+    MAX_RANGEFINDERS + 2 <= lanes::SINCOS_BATCH,
+    "one lane batch holds the move's angle, a ray fan and the auxiliary angle"
 );
 
 /// The last sines and cosines a body computed, by the heading's bits: the
@@ -61,6 +61,14 @@ struct TrigMemo {
     /// The robot's ray angles and range, once sensing has given them (so a
     /// move can compute the next step's rays in the same lanes as its own).
     fan: Option<([f64; MAX_RANGEFINDERS], usize, f64)>,
+    /// The auxiliary angle of a heading (`original`'s pie slice rotates by
+    /// `f32(-h)`), once sensing has asked for its sine and cosine, so a move
+    /// computes the next step's in the same lanes as well.
+    aux: Option<fn(f64) -> f64>,
+    /// Heading bits of `aux_sc`, when valid.
+    aux_key: Option<u64>,
+    /// (sin, cos) of `aux(h)`.
+    aux_sc: (f64, f64),
 }
 
 impl TrigMemo {
@@ -140,6 +148,9 @@ impl Body {
                 ray_key: None,
                 rays: RayFan::new(&[]),
                 fan: None,
+                aux: None,
+                aux_key: None,
+                aux_sc: (0.0, 0.0),
             },
         }
     }
@@ -177,9 +188,28 @@ impl Body {
         &self.memo.rays
     }
 
+    /// `(sin, cos)` of `aux(h)` for the current heading h, the bits of
+    /// `math::sin_cos(aux(h))`; `aux` must be the same function on every
+    /// call for one body (a profile's constant). From the first call on,
+    /// each move computes the next step's value in its own lanes.
+    #[inline]
+    pub fn aux_sin_cos(&mut self, aux: fn(f64) -> f64) -> (f64, f64) {
+        let key = self.h.to_bits();
+        if self.memo.aux_key != Some(key) {
+            self.memo.aux = Some(aux);
+            let x = [aux(self.h); lanes::SINCOS_BATCH];
+            let mut sc = [(0.0, 0.0); 1];
+            lanes::sin_cos_detected(&x, 1, &mut sc);
+            self.memo.aux_sc = sc[0];
+            self.memo.aux_key = Some(key);
+        }
+        self.memo.aux_sc
+    }
+
     /// The move's (cos h, sin h) for the current heading; when the robot's
-    /// ray fan is known, the next step's rays (from the wrapped heading)
-    /// are computed in the same lanes, so sensing finds them in the memo.
+    /// ray fan (and auxiliary angle) is known, the next step's rays and
+    /// auxiliary angle (from the wrapped heading) are computed in the same
+    /// lanes, so sensing finds them in the memo.
     #[inline]
     fn move_cos_sin(&mut self) -> (f64, f64) {
         let key = self.h.to_bits();
@@ -197,6 +227,14 @@ impl Body {
                 }
                 n += k;
             }
+            let aux = self
+                .memo
+                .aux
+                .filter(|_| self.memo.aux_key != Some(next.to_bits()));
+            if let Some(aux) = aux {
+                x[n] = aux(next);
+                n += 1;
+            }
             let mut sc = [(0.0, 0.0); lanes::SINCOS_BATCH];
             lanes::sin_cos_detected(&x, n, &mut sc);
             let (sin, cos) = sc[0];
@@ -204,6 +242,10 @@ impl Body {
             self.memo.move_key = Some(key);
             if let Some((_, k, range)) = fan {
                 self.memo.set_rays(&sc[1..=k], range, next.to_bits());
+            }
+            if aux.is_some() {
+                self.memo.aux_sc = sc[n - 1];
+                self.memo.aux_key = Some(next.to_bits());
             }
         }
         self.memo.move_cs
@@ -421,5 +463,65 @@ impl Recorder {
                 .collect(),
             trajectory: self.steps,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::math;
+    use crate::profile::{Corrected, Original, Profile};
+    use crate::rng::RunRng;
+
+    /// The memo gives, step after step, the bits a body without one would
+    /// compute: every ray end, the move, and `original`'s pie-slice sine and
+    /// cosine (which the move computes a step ahead in its lanes), over walks
+    /// that turn, go straight (memo hits), and cross the wrap at +-pi.
+    #[test]
+    fn the_trig_memo_gives_the_scalar_bits_along_a_walk() {
+        let grid = WallGrid::new(&[], 50.5, 10.5, 16.0);
+        let angles = [-1.3398, -0.6699, 0.0, 0.6699, 1.3398];
+        let mut rng = RunRng::new(3);
+        let mut slices = [0usize; 5];
+        for walk in 0..200 {
+            let h0 = (rng.uniform() - 0.5) * 7.0;
+            let mut body = Body::at((300.0 * rng.uniform(), 300.0 * rng.uniform()), h0);
+            let mut plain = body;
+            body.v = 5.0;
+            plain.v = 5.0;
+            let goal = ((400.0 * rng.uniform()).trunc(), (400.0 * rng.uniform()).trunc());
+            for step in 0..60 {
+                // Sensing as the maze robot does it: rays, then the pie slice.
+                let fan = *body.ray_offsets(&angles, 50.5);
+                for (i, &a) in angles.iter().enumerate() {
+                    let (s, c) = math::sin_cos(plain.h + a);
+                    assert_eq!(fan.dx[i].to_bits(), (c * 50.5).to_bits(), "walk {walk} step {step}");
+                    assert_eq!(fan.dy[i].to_bits(), (s * 50.5).to_bits(), "walk {walk} step {step}");
+                }
+                let slice = Original::pie_slice_of(goal, &mut body);
+                assert_eq!(slice, Original::pie_slice(goal, plain.pos(), plain.h));
+                assert_eq!(
+                    Corrected::pie_slice_of(goal, &mut body),
+                    Corrected::pie_slice(goal, plain.pos(), plain.h)
+                );
+                slices[slice] += 1;
+                // Turn by a random amount, not at all, or past +-pi.
+                let dh = match (walk + step) % 4 {
+                    0 => 0.0,
+                    1 => 3.5 * (rng.uniform() - 0.5),
+                    2 => 6.5,
+                    _ => 0.3 * rng.uniform(),
+                };
+                body.h += dh;
+                plain.h += dh;
+                body.advance(0.2, &grid, 10.5);
+                let (s, c) = math::sin_cos(plain.h);
+                plain.x += (c * plain.v) * 0.2;
+                plain.y += (s * plain.v) * 0.2;
+                plain.h = wrap(plain.h);
+                assert_eq!(body, plain, "walk {walk} step {step}");
+            }
+        }
+        assert!(slices[..4].iter().all(|&n| n > 1000), "every slice seen: {slices:?}");
     }
 }
