@@ -181,8 +181,13 @@ unsafe fn ray_readings_avx512(walls: &[Wall], p: Point, fan: &RayFan, range: f64
 unsafe fn ray_readings_avx2(walls: &[Wall], p: Point, fan: &RayFan, range: f64) -> [f64; 8] {
     let mut r = [0.0; 8];
     ray_readings_v::<Avx2>(walls, p, &fan.dx, &fan.dy, range).store(&mut r);
-    if fan.n > 4 {
-        ray_readings_v::<Avx2>(walls, p, &fan.dx[4..], &fan.dy[4..], range).store(&mut r[4..]);
+    match fan.n {
+        0..=4 => {}
+        // The maze robot's fifth ray alone: the scalar ray (the same bits)
+        // skips a vector of four lanes with three unused; 0.9% fewer
+        // instructions in two rooms (`docs/performance.md` section 6).
+        5 => r[4] = ray_reading(walls, p, (p.0 + fan.dx[4], p.1 + fan.dy[4]), range),
+        _ => ray_readings_v::<Avx2>(walls, p, &fan.dx[4..], &fan.dy[4..], range).store(&mut r[4..]),
     }
     r
 }

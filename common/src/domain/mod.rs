@@ -489,14 +489,25 @@ mod tests {
             let mut plain = body;
             body.v = 5.0;
             plain.v = 5.0;
-            let goal = ((400.0 * rng.uniform()).trunc(), (400.0 * rng.uniform()).trunc());
+            let goal = (
+                (400.0 * rng.uniform()).trunc(),
+                (400.0 * rng.uniform()).trunc(),
+            );
             for step in 0..60 {
                 // Sensing as the maze robot does it: rays, then the pie slice.
                 let fan = *body.ray_offsets(&angles, 50.5);
                 for (i, &a) in angles.iter().enumerate() {
                     let (s, c) = math::sin_cos(plain.h + a);
-                    assert_eq!(fan.dx[i].to_bits(), (c * 50.5).to_bits(), "walk {walk} step {step}");
-                    assert_eq!(fan.dy[i].to_bits(), (s * 50.5).to_bits(), "walk {walk} step {step}");
+                    assert_eq!(
+                        fan.dx[i].to_bits(),
+                        (c * 50.5).to_bits(),
+                        "walk {walk} step {step}"
+                    );
+                    assert_eq!(
+                        fan.dy[i].to_bits(),
+                        (s * 50.5).to_bits(),
+                        "walk {walk} step {step}"
+                    );
                 }
                 let slice = Original::pie_slice_of(goal, &mut body);
                 assert_eq!(slice, Original::pie_slice(goal, plain.pos(), plain.h));
@@ -522,6 +533,9 @@ mod tests {
                 assert_eq!(body, plain, "walk {walk} step {step}");
             }
         }
-        assert!(slices[..4].iter().all(|&n| n > 1000), "every slice seen: {slices:?}");
+        assert!(
+            slices[..4].iter().all(|&n| n > 1000),
+            "every slice seen: {slices:?}"
+        );
     }
 }

@@ -120,11 +120,11 @@ fn undecided<V: Simd>(m: V::M, n: usize) -> u32 {
 
 // ---------------------------------------------------------------- exp, f32 result
 
-/// Past this, `f32(exp(x))` is +inf (exp(100) = 2.7e43 > f32::MAX; the f64
-/// overflows only past 709.78, to inf as well).
+/// The f32 kernel clamps its argument to [-110, 100]; past 100,
+/// `f32(exp(x))` is +inf (exp(100) = 2.7e43 > f32::MAX).
 const EXP_F32_INF_ABOVE: f64 = 100.0;
-/// Below this, `f32(exp(x))` is +0 (exp(-110) = 1.7e-48, below half the
-/// smallest f32 subnormal, 7.0e-46).
+/// The clamp's lower end: below it, `f32(exp(x))` is +0 (exp(-110) =
+/// 1.7e-48, below half the smallest f32 subnormal, 7.0e-46).
 const EXP_F32_ZERO_BELOW: f64 = -110.0;
 /// Relative half-width of the interval the f32 test checks: the kernel's
 /// error is below 2^-44.4 (degree-4 Taylor remainder 2^-44.5 on
@@ -158,15 +158,11 @@ fn exp_f32_kernel<V: Simd>(x: V) -> (V, V::M) {
     let y = V::gather(&EXP2_HI, j).mul(p).mul(scale);
     let lo = y.mul(V::splat(1.0 - EXP_F32_EPS)).round_f32();
     let hi = y.mul(V::splat(1.0 + EXP_F32_EPS)).round_f32();
-    let inf = x.gt(V::splat(EXP_F32_INF_ABOVE));
-    let zero = x.lt(V::splat(EXP_F32_ZERO_BELOW));
-    let v = V::select(
-        inf,
-        V::splat(f64::INFINITY),
-        V::select(zero, V::splat(0.0), hi),
-    );
-    // NaN fails all four comparisons (x == x among them).
-    (v, V::or(V::or(inf, zero), V::and(x.eq(x), lo.eq(hi))))
+    // Past the clamp the test decides by itself: from x = 100 up, y is
+    // e^100, and both ends round to +inf, the result; from -110 down, y is
+    // e^-110 and both round to +0. NaN (which the clamp turns into 100)
+    // fails x == x and takes the scalar call.
+    (hi, V::and(x.eq(x), lo.eq(hi)))
 }
 
 /// `f32(exp(x as f64))` of the first `n` of `N` arguments (`N` a multiple
