@@ -17,7 +17,10 @@
 //!
 //! - an absent link adds `v * 0 = ±0`, which leaves any sum unchanged (a sum
 //!   that starts at +0 is never -0); so does a source whose value is 0, so
-//!   its row is skipped;
+//!   an input row is skipped when its input is 0; the hidden rows are padded
+//!   with zero rows to [`MAX_HIDDEN`] and all run, unrolled and unchecked
+//!   (a hidden value is never 0 in practice, and each padding row adds
+//!   `v * 0` for a finite v);
 //! - the inputs come first in every target's order and do not change between
 //!   the passes, so their partial sums are computed once per step and each
 //!   pass continues from them;
@@ -59,6 +62,7 @@ pub struct Brain<N> {
     /// Per target (hidden, then outputs, then preference): bias; 0 past the targets.
     bias: [N; MAX_TARGETS],
     /// One row of weights per source, `[inputs | hidden]`; 0 for no link.
+    /// The hidden part has [`MAX_HIDDEN`] rows, zero past the hidden neurons.
     dense: Vec<[N; MAX_TARGETS]>,
     /// The links as built, for inspection: CSR offsets into `src`/`w`.
     offsets: Vec<u32>,
@@ -99,7 +103,7 @@ impl<N: Scalar> BrainBuilder<N> {
                 cols: lanes(n_targets),
                 hidden_cols: lanes(n_hidden),
                 bias: [N::ZERO; MAX_TARGETS],
-                dense: vec![[N::ZERO; MAX_TARGETS]; n_in + n_hidden],
+                dense: vec![[N::ZERO; MAX_TARGETS]; n_in + MAX_HIDDEN],
                 offsets: vec![0],
                 src: Vec::new(),
                 w: Vec::new(),
@@ -156,6 +160,38 @@ fn add_rows_n<N: Scalar, const C: usize>(
                 acc[t] = acc[t] + v * row[t];
             }
         }
+    }
+}
+
+/// `acc[..C] += v * row[..C]` for every hidden value `v` (finite; those past
+/// the hidden neurons meet zero rows) and its row, in source order.
+#[inline(always)]
+fn add_hidden_rows_n<N: Scalar, const C: usize>(
+    acc: &mut [N; MAX_TARGETS],
+    values: &[N; MAX_HIDDEN],
+    rows: &[[N; MAX_TARGETS]; MAX_HIDDEN],
+) {
+    for (&v, row) in values.iter().zip(rows) {
+        for t in 0..C {
+            acc[t] = acc[t] + v * row[t];
+        }
+    }
+}
+
+/// [`add_hidden_rows_n`] over the first `cols` columns, as [`add_rows`].
+#[inline(always)]
+fn add_hidden_rows<N: Scalar>(
+    acc: &mut [N; MAX_TARGETS],
+    values: &[N; MAX_HIDDEN],
+    rows: &[[N; MAX_TARGETS]; MAX_HIDDEN],
+    cols: usize,
+) {
+    match cols {
+        0 => {}
+        4 => add_hidden_rows_n::<N, 4>(acc, values, rows),
+        8 => add_hidden_rows_n::<N, 8>(acc, values, rows),
+        12 => add_hidden_rows_n::<N, 12>(acc, values, rows),
+        _ => add_hidden_rows_n::<N, MAX_TARGETS>(acc, values, rows),
     }
 }
 
@@ -257,6 +293,9 @@ impl<N: Scalar> Brain<N> {
     fn activate_with<const W: usize>(&mut self, inputs: &[N]) {
         let (n_in, n_hidden) = (self.n_in, self.n_hidden);
         let (input_rows, hidden_rows) = self.dense.split_at(n_in);
+        let hidden_rows: &[[N; MAX_TARGETS]; MAX_HIDDEN] = hidden_rows
+            .try_into()
+            .expect("the builder pads the hidden rows");
         // The inputs' partial sums, shared by both passes.
         let mut prefix = [N::ZERO; MAX_TARGETS];
         add_rows(&mut prefix, &inputs[..n_in], input_rows, self.cols);
@@ -264,7 +303,7 @@ impl<N: Scalar> Brain<N> {
             let last = pass + 1 == PASSES_PER_STEP;
             let cols = if last { self.cols } else { self.hidden_cols };
             let mut acc = prefix;
-            add_rows(&mut acc, &self.hidden[..n_hidden], hidden_rows, cols);
+            add_hidden_rows(&mut acc, &self.hidden, hidden_rows, cols);
             if W == 0 {
                 for ((h, &a), &b) in self.hidden[..n_hidden].iter_mut().zip(&acc).zip(&self.bias) {
                     *h = (a + b).sigmoid();
