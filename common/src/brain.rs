@@ -95,6 +95,8 @@ impl<N: Scalar> BrainBuilder<N> {
     pub fn new(n_in: usize, n_hidden: usize, preference: bool) -> Self {
         let n_targets = n_hidden + 3 + usize::from(preference);
         assert!(n_hidden <= MAX_HIDDEN && n_targets <= MAX_TARGETS);
+        let mut offsets = Vec::with_capacity(n_targets + 1);
+        offsets.push(0);
         BrainBuilder {
             brain: Brain {
                 n_in,
@@ -104,9 +106,10 @@ impl<N: Scalar> BrainBuilder<N> {
                 hidden_cols: lanes(n_hidden),
                 bias: [N::ZERO; MAX_TARGETS],
                 dense: vec![[N::ZERO; MAX_TARGETS]; n_in + MAX_HIDDEN],
-                offsets: vec![0],
-                src: Vec::new(),
-                w: Vec::new(),
+                // Room for every possible link, so building never reallocates.
+                offsets,
+                src: Vec::with_capacity((n_in + n_hidden) * n_targets),
+                w: Vec::with_capacity((n_in + n_hidden) * n_targets),
                 hidden: [N::ZERO; MAX_HIDDEN],
                 out: [N::ZERO; 4],
             },

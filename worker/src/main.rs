@@ -10,6 +10,14 @@ use proto::process::{LogFormat, exit_code, init_logging, parse_args, shutdown_si
 use proto::transport::read_token;
 use proto::{out, outln};
 
+/// mimalloc instead of glibc's malloc: decoding builds each genome's CPPN,
+/// query plan and brains from many small allocations, which took about 30%
+/// of the decode's instructions with glibc's allocator (`docs/performance.md`
+/// section 6). The episode loop allocates nothing, and allocation never
+/// changes a result.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 #[derive(Parser)]
 #[command(
     name = "worker",
