@@ -17,10 +17,11 @@
 //!
 //! - an absent link adds `v * 0 = ±0`, which leaves any sum unchanged (a sum
 //!   that starts at +0 is never -0); so does a source whose value is 0, so
-//!   an input row is skipped when its input is 0; the hidden rows are padded
-//!   with zero rows to [`MAX_HIDDEN`] and all run, unrolled and unchecked
-//!   (a hidden value is never 0 in practice, and each padding row adds
-//!   `v * 0` for a finite v);
+//!   an input row is skipped when its input is 0 (often: pie slices,
+//!   rangefinders near walls); the hidden rows are padded with zero rows to
+//!   [`MAX_HIDDEN`] and all run, unrolled and without that test (a hidden
+//!   value is a sigmoid, rarely 0, and each padding row adds `v * 0` for a
+//!   finite v);
 //! - the inputs come first in every target's order and do not change between
 //!   the passes, so their partial sums are computed once per step and each
 //!   pass continues from them;
