@@ -151,15 +151,17 @@ impl<N: Scalar> BrainBuilder<N> {
 }
 
 /// `acc[..C] += v * row[..C]` for each source value `v` and its row, in
-/// source order, skipping sources that are 0; each lane keeps its own order.
+/// source order, skipping sources that are 0 when `SKIP_ZERO` (the result
+/// is the same either way: the test only saves work); each lane keeps its
+/// own order.
 #[inline(always)]
-fn add_rows_n<N: Scalar, const C: usize>(
+fn add_rows_n<N: Scalar, const C: usize, const SKIP_ZERO: bool>(
     acc: &mut [N; MAX_TARGETS],
     values: &[N],
     rows: &[[N; MAX_TARGETS]],
 ) {
     for (&v, row) in values.iter().zip(rows) {
-        if v != N::ZERO {
+        if !SKIP_ZERO || v != N::ZERO {
             for t in 0..C {
                 acc[t] = acc[t] + v * row[t];
             }
@@ -167,42 +169,11 @@ fn add_rows_n<N: Scalar, const C: usize>(
     }
 }
 
-/// `acc[..C] += v * row[..C]` for every hidden value `v` (finite; those past
-/// the hidden neurons meet zero rows) and its row, in source order.
-#[inline(always)]
-fn add_hidden_rows_n<N: Scalar, const C: usize>(
-    acc: &mut [N; MAX_TARGETS],
-    values: &[N; MAX_HIDDEN],
-    rows: &[[N; MAX_TARGETS]; MAX_HIDDEN],
-) {
-    for (&v, row) in values.iter().zip(rows) {
-        for t in 0..C {
-            acc[t] = acc[t] + v * row[t];
-        }
-    }
-}
-
-/// [`add_hidden_rows_n`] over the first `cols` columns, as [`add_rows`].
-#[inline(always)]
-fn add_hidden_rows<N: Scalar>(
-    acc: &mut [N; MAX_TARGETS],
-    values: &[N; MAX_HIDDEN],
-    rows: &[[N; MAX_TARGETS]; MAX_HIDDEN],
-    cols: usize,
-) {
-    match cols {
-        0 => {}
-        4 => add_hidden_rows_n::<N, 4>(acc, values, rows),
-        8 => add_hidden_rows_n::<N, 8>(acc, values, rows),
-        12 => add_hidden_rows_n::<N, 12>(acc, values, rows),
-        _ => add_hidden_rows_n::<N, MAX_TARGETS>(acc, values, rows),
-    }
-}
-
 /// [`add_rows_n`] over the first `cols` columns (a multiple of [`LANES`]),
-/// with the column count a constant inside, so the loop is unrolled.
+/// with the column count a constant inside, so the loop is unrolled (and
+/// over the rows too when their number is a constant, as the hidden rows').
 #[inline(always)]
-fn add_rows<N: Scalar>(
+fn add_rows<N: Scalar, const SKIP_ZERO: bool>(
     acc: &mut [N; MAX_TARGETS],
     values: &[N],
     rows: &[[N; MAX_TARGETS]],
@@ -210,10 +181,10 @@ fn add_rows<N: Scalar>(
 ) {
     match cols {
         0 => {}
-        4 => add_rows_n::<N, 4>(acc, values, rows),
-        8 => add_rows_n::<N, 8>(acc, values, rows),
-        12 => add_rows_n::<N, 12>(acc, values, rows),
-        _ => add_rows_n::<N, MAX_TARGETS>(acc, values, rows),
+        4 => add_rows_n::<N, 4, SKIP_ZERO>(acc, values, rows),
+        8 => add_rows_n::<N, 8, SKIP_ZERO>(acc, values, rows),
+        12 => add_rows_n::<N, 12, SKIP_ZERO>(acc, values, rows),
+        _ => add_rows_n::<N, MAX_TARGETS, SKIP_ZERO>(acc, values, rows),
     }
 }
 
@@ -302,12 +273,12 @@ impl<N: Scalar> Brain<N> {
             .expect("the builder pads the hidden rows");
         // The inputs' partial sums, shared by both passes.
         let mut prefix = [N::ZERO; MAX_TARGETS];
-        add_rows(&mut prefix, &inputs[..n_in], input_rows, self.cols);
+        add_rows::<N, true>(&mut prefix, &inputs[..n_in], input_rows, self.cols);
         for pass in 0..PASSES_PER_STEP {
             let last = pass + 1 == PASSES_PER_STEP;
             let cols = if last { self.cols } else { self.hidden_cols };
             let mut acc = prefix;
-            add_hidden_rows(&mut acc, &self.hidden, hidden_rows, cols);
+            add_rows::<N, false>(&mut acc, &self.hidden, hidden_rows, cols);
             if W == 0 {
                 for ((h, &a), &b) in self.hidden[..n_hidden].iter_mut().zip(&acc).zip(&self.bias) {
                     *h = (a + b).sigmoid();
