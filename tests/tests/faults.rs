@@ -102,14 +102,23 @@ fn kill_inside_a_write(
     hooked.kill();
 }
 
+/// Kills after which the 24-kill test lets the run go on undisturbed for
+/// this many generations before it stops the served run.
+const GENERATIONS_AFTER_THE_LAST_KILL: u32 = 5;
+
 #[test]
 fn twenty_four_worker_kills_change_nothing() {
+    // The served run goes first and is stopped a few generations after the
+    // last kill; the reference is then the same run standalone for exactly
+    // the generations the served one stored (a run's first k generations do
+    // not depend on how many follow). Every generation a kill touched is
+    // compared, and the test does not wait for the rest of a run long
+    // enough to outlast 24 kills on a fast machine.
     let dir = TempDir::new("faults-workers");
     let toml = experiment(&dir, "worker-kills", 300, 800);
-    let reference = standalone_history(&dir, &toml, 2);
     let port = free_port();
     let db = dir.join("served.sqlite");
-    let _m = start_master(&dir, port, &db, &[], "master.log");
+    let mut m = start_master(&dir, port, &db, &[], "master.log");
     let mut workers: Vec<Proc> = (0..3)
         .map(|i| start_worker(&dir, port, &format!("w{i}-0"), &[]))
         .collect();
@@ -129,12 +138,33 @@ fn twenty_four_worker_kills_change_nothing() {
         kills += 1;
         workers[i] = start_worker(&dir, port, &format!("w{i}-{kills}"), &[]);
     }
-    wait_done(&db, Duration::from_secs(300));
-    assert_eq!(
-        history(&db),
-        reference,
-        "history after {kills} worker kills"
+    let last_hit = max_generation(&db);
+    wait_until(
+        Duration::from_secs(300),
+        "generations after the last kill",
+        || max_generation(&db) >= last_hit + GENERATIONS_AFTER_THE_LAST_KILL,
     );
+    assert!(!done(&db), "the run finished: lengthen it");
+    m.kill();
+    workers.iter_mut().for_each(Proc::kill);
+    let served = history(&db);
+    let stored = served.len() as u32;
+    assert!(stored > last_hit, "{stored} generations stored");
+    // The same experiment (name, seed, domain, method), cut to the stored generations.
+    let cut = dir.join("cut");
+    std::fs::create_dir_all(cut.as_path()).unwrap();
+    let text = std::fs::read_to_string(&toml)
+        .unwrap()
+        .replace("generations = 800", &format!("generations = {stored}"));
+    let cut_toml = cut.join("worker-kills.toml");
+    std::fs::write(&cut_toml, text).unwrap();
+    let reference = standalone_history(&dir, &cut_toml, 2);
+    assert_eq!(
+        reference.len(),
+        served.len(),
+        "generations in the reference"
+    );
+    assert_eq!(served, reference, "history after {kills} worker kills");
     assert!(
         generations_hit.len() >= 10,
         "kills landed in only {} generations",
