@@ -45,8 +45,12 @@ cargo clippy --workspace --all-targets -- -D warnings
 # Everything is built once, with the release profile: the end-to-end tests
 # run real experiments (the smoke experiment among them), ten times slower
 # in a debug build, and the compose test needs the release binaries anyway.
-step "release binaries (the end-to-end tests run them: MBH_BIN_DIR)"
-cargo build --release --quiet -p master -p worker
+# The binaries are built together with the tests (`--tests --bins`), so
+# cargo resolves the features once, dev-dependencies included, and the test
+# run below reuses every crate (built as `-p master -p worker`, tonic, proto,
+# master and worker were built twice: 2 minutes).
+step "release binaries and tests (the end-to-end tests run the binaries: MBH_BIN_DIR)"
+cargo build --release --quiet --workspace --tests --bins
 export MBH_BIN_DIR="$PWD/target/release"
 
 step "tests (release profile)"
