@@ -221,8 +221,25 @@ impl Simd for Avx2 {
     }
     #[inline(always)]
     fn gather(table: &[f64], idx: __m256i) -> Self {
-        // The kernels mask every index below the table's length.
-        unsafe { Avx2(_mm256_i64gather_pd::<8>(table.as_ptr(), idx)) }
+        // The kernels mask every index below the table's length. Four
+        // scalar loads, not `vgatherqpd`: on AMD Zen 2 the gather is
+        // microcoded, and the loads took 2.5-4.2% off the wall clock of
+        // `worker bench` (dual task, two rooms, team patrol) for 4-5% more
+        // instructions (`docs/performance.md` section 6).
+        unsafe {
+            let t = table.as_ptr();
+            let lo = _mm256_castsi256_si128(idx);
+            let hi = _mm256_extracti128_si256::<1>(idx);
+            let a = _mm_loadh_pd(
+                _mm_load_sd(t.add(_mm_cvtsi128_si64(lo) as usize)),
+                t.add(_mm_extract_epi64::<1>(lo) as usize),
+            );
+            let b = _mm_loadh_pd(
+                _mm_load_sd(t.add(_mm_cvtsi128_si64(hi) as usize)),
+                t.add(_mm_extract_epi64::<1>(hi) as usize),
+            );
+            Avx2(_mm256_set_m128d(b, a))
+        }
     }
 }
 
