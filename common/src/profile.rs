@@ -466,8 +466,8 @@ fn original_pie_angle(h: f64) -> f64 {
 /// rotation [`original_pie_angle`] of the heading.
 #[inline(always)]
 fn original_pie_slice(g: Point, p: Point, (sa, ca): (f64, f64)) -> usize {
-    let ox = g.0.trunc() - p.0;
-    let oy = g.1.trunc() - p.1;
+    let ox = math::trunc(g.0) - p.0;
+    let oy = math::trunc(g.1) - p.1;
     let x = ca * ox - sa * oy;
     let y = sa * ox + ca * oy;
     let x = ((x + p.0) - (p.0 as f32) as f64) as f32;

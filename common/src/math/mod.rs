@@ -77,6 +77,23 @@ pub fn atan2(y: f64, x: f64) -> f64 {
     y.atan2(x)
 }
 
+/// 2^52: from here on every f64 is an integer.
+const INTEGRAL_FROM: f64 = 4_503_599_627_370_496.0;
+
+/// `x.trunc()`, the same value for every input (signed zeros, NaN and the
+/// infinities included), without the libm call that `f64::trunc` is on the
+/// baseline x86-64 target (no SSE4.1 `roundsd`): 0.5% of a two-rooms
+/// evaluation was that call (`perf record`, `docs/performance.md` section 6).
+#[inline(always)]
+pub fn trunc(x: f64) -> f64 {
+    if x.abs() < INTEGRAL_FROM {
+        // |x| < 2^52 fits an i64, and the conversion rounds toward zero.
+        ((x as i64) as f64).copysign(x)
+    } else {
+        x
+    }
+}
+
 /// The name of the implementation in use.
 #[cfg(not(feature = "core-math"))]
 pub const IMPLEMENTATION: &str = "platform libm (glibc on Linux)";
@@ -86,6 +103,50 @@ pub const IMPLEMENTATION: &str = "CORE-MATH (correctly rounded)";
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn trunc_is_f64_trunc() {
+        let mut rng = crate::rng::RunRng::new(5);
+        let special = [
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.0,
+            -1.0,
+            0.999_999_999_999_999_9,
+            -2.5,
+            f64::MIN_POSITIVE,
+            -f64::MIN_POSITIVE,
+            5e-324,
+            4_503_599_627_370_495.5,
+            -4_503_599_627_370_495.5,
+            4_503_599_627_370_496.0,
+            9.2e18,
+            -9.3e18,
+            f64::MAX,
+            f64::MIN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ];
+        let random = (0..1_000_000).map(|i| {
+            let u = rng.uniform() * 2.0 - 1.0;
+            match i % 4 {
+                0 => u * 1000.0,
+                1 => u * 1e16,
+                2 => f64::from_bits(rng.uniform().to_bits() ^ ((i as u64) << 52)),
+                _ => u,
+            }
+        });
+        for x in special.into_iter().chain(random) {
+            assert_eq!(
+                super::trunc(x).to_bits(),
+                x.trunc().to_bits(),
+                "trunc {x:e}"
+            );
+        }
+        assert!(super::trunc(f64::NAN).is_nan());
+    }
+
     #[test]
     fn sin_cos_has_the_bits_of_sin_and_cos() {
         let mut rng = crate::rng::RunRng::new(3);
