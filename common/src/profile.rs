@@ -407,52 +407,38 @@ fn atan_estimate(t: f64) -> f64 {
 /// sum.
 const PIE_MARGIN_DEGREES: f64 = 1e-4;
 
-/// How close (degrees) `original`'s estimated bearing may come to a slice
-/// boundary before [`original_pie_estimate`] declines: the formula rounds
-/// its bearing to f32 twice (atan in degrees, then + 180: within 2.2e-5
-/// degrees of the true value), the estimate is within 1.3e-6, so 1e-3 is
-/// 40 times the sum.
-const ORIGINAL_PIE_MARGIN_DEGREES: f64 = 1e-3;
+/// How close `|q|` (the rotated goal's y / x) may come to 1 before
+/// [`original_pie_estimate`] declines. Every slice boundary of `original`'s
+/// bearing (-45, 45, 135 and 225 degrees, of [`ORIGINAL_PI_BEARING`]) is at
+/// atan(q) = +-45 degrees, that is |q| = tan(3.1415926 / 4) = 1 - 2.7e-8.
+/// The formula rounds its bearing to f32 twice (atan in degrees, then
+/// plus 180), which moves it by at most 2.2e-5 degrees, or 7.7e-7 in q near
+/// |q| = 1 (d atan / dq = 1/2 there); 4e-5 is 50 times the sum (1.1e-3
+/// degrees, about the margin the earlier atan estimate had).
+const ORIGINAL_PIE_MARGIN_Q: f64 = 4e-5;
 
 /// `original`'s pie slice from the rotated goal's `q = y / x` and the sign
 /// of x (x != 0), without CORE-MATH's `atan`, when it is sure (`None`
-/// otherwise: the formula decides). Bearings are atan(q) in degrees (of
-/// [`ORIGINAL_PI_BEARING`]), plus 180 when x is not positive; the slices
-/// are front [-45, 45), right [45, 135), back [135, 225), left elsewhere,
-/// as the formula's [lo, hi) tests on the bearing and on it plus 360.
+/// otherwise: the formula decides). The formula's bearing is atan(q) in
+/// degrees (of [`ORIGINAL_PI_BEARING`]), plus 180 when x is not positive,
+/// and its slices are front [-45, 45), right [45, 135), back [135, 225) and
+/// left elsewhere. atan is increasing and its bearing meets a boundary only
+/// at |q| = 1 (see [`ORIGINAL_PIE_MARGIN_Q`]), so away from it the slice
+/// follows from q's side of +-1 and the sign of x: x > 0 gives front for
+/// |q| < 1, right for q > 1 and left for q < -1; x < 0 gives back, left and
+/// right. (Written out by hand: a comparison, where an atan estimate's
+/// polynomial and divisions were 7% of the dual task's time in `perf`.)
 #[inline]
 pub fn original_pie_estimate(q: f32, x_positive: bool) -> Option<usize> {
-    use std::f64::consts::FRAC_PI_2;
-    let q = q as f64;
-    if !q.is_finite() {
+    let t = (q as f64).abs();
+    if !t.is_finite() || (t - 1.0).abs() < ORIGINAL_PIE_MARGIN_Q {
         return None;
     }
-    let t = q.abs();
-    let a = if t <= 1.0 {
-        atan_estimate(t)
-    } else {
-        FRAC_PI_2 - atan_estimate(1.0 / t)
-    };
-    let a = if q < 0.0 { -a } else { a };
-    let mut ang = a / ORIGINAL_PI_BEARING * 180.0;
-    if !x_positive {
-        ang += 180.0;
-    }
-    const BOUNDS: [f64; 4] = [-45.0, 45.0, 135.0, 225.0];
-    if BOUNDS
-        .iter()
-        .any(|&b| (ang - b).abs() < ORIGINAL_PIE_MARGIN_DEGREES)
-    {
-        return None;
-    }
-    Some(if (-45.0..45.0).contains(&ang) {
-        0
-    } else if (45.0..135.0).contains(&ang) {
-        1
-    } else if (135.0..225.0).contains(&ang) {
-        2
-    } else {
-        3
+    Some(match (t < 1.0, q > 0.0, x_positive) {
+        (true, _, true) => 0,
+        (true, _, false) => 2,
+        (false, true, true) | (false, false, false) => 1,
+        (false, false, true) | (false, true, false) => 3,
     })
 }
 
@@ -981,8 +967,8 @@ mod tests {
         assert_eq!(original_pie_estimate(f32::NAN, true), None);
         assert_eq!(original_pie_estimate(f32::INFINITY, true), None);
         // Declines only within the margin: the near cases are half of all,
-        // and of them the hairs of 1e-6 and 1e-7 always, those of 1e-4 about
-        // a third of the time: about 0.29 n.
+        // and of them the hairs of 1e-6 and 1e-7 always, those of 1e-4 40%
+        // of the time (4e-5 / 1e-4): about 0.30 n.
         assert!(declined * 3 < n, "declined {declined} of {n}");
     }
 
