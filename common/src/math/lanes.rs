@@ -21,11 +21,11 @@
 //!
 //! - `exp_f32_v`: `f32(exp(x))` for the `original` profile, whose sigmoid
 //!   rounds the f64 `exp` of an f32 argument to f32. Only that rounding
-//!   matters, so the kernel is plain f64 (the table's high parts and a
-//!   degree-4 polynomial, relative error below 2^-44.4) and the test asks
-//!   whether both ends of the interval round to the same f32. Checked on
-//!   all 2^32 f32 arguments (`every_f32_sigmoid_argument`, ignored; CI
-//!   runs a sample of a million).
+//!   matters, so the kernel is plain f64 (a 1024-entry table of 2^(i/1024)
+//!   and a degree-2 polynomial, relative error below 2^-37.1) and the test
+//!   asks whether both ends of the interval round to the same f32. Checked
+//!   on all 2^32 f32 arguments (`every_f32_sigmoid_argument`, ignored; CI
+//!   runs a sample of 5.7 million).
 //! - `exp_v`: the correctly rounded f64 `exp` (the `corrected` sigmoid and
 //!   the CPPN's bipolar sigmoid and Gaussian): a double-double result with
 //!   relative error below 2^-65.2, from a 64-entry double-double table of
@@ -127,18 +127,31 @@ const EXP_F32_INF_ABOVE: f64 = 100.0;
 /// 1.7e-48, below half the smallest f32 subnormal, 7.0e-46).
 const EXP_F32_ZERO_BELOW: f64 = -110.0;
 /// Relative half-width of the interval the f32 test checks: the kernel's
-/// error is below 2^-44.4 (degree-4 Taylor remainder 2^-44.5 on
-/// |r| <= ln2/128, plus at most 2^-51 from the table's rounding, the
-/// reduction and Horner's roundings), so 2^-42 holds with a margin of 5;
-/// a lane fails the test with probability about 2^-17.
-const EXP_F32_EPS: f64 = 1.0 / (1u64 << 42) as f64;
-/// 1/n!, n = 0..=4, the Taylor coefficients of the f32 kernel.
-const INV_FACTORIAL: [f64; 5] = [1.0, 1.0, 1.0 / 2.0, 1.0 / 6.0, 1.0 / 24.0];
+/// error is below 2^-37.1 (degree-2 Taylor remainder r^3/6 e^|r| = 2^-37.17
+/// on |r| <= ln2/2048 (slightly more: 1024/ln2 is rounded), plus at most
+/// 5 * 2^-53 from the table's rounding, the reduction, Horner's and the
+/// scaling's roundings), so 2^-36 holds with a margin of 2.1; a lane fails
+/// the test with probability about 2^24 * 2 * 2^-36 = 2^-11. (With a
+/// 64-entry table the kernel needed degree 4 for 2^-42; the 1024-entry
+/// table, 8 KB, takes two multiply-adds off every lane's dependency chain.)
+const EXP_F32_EPS: f64 = 1.0 / (1u64 << 36) as f64;
 
-/// ln(2)/64 in two parts for the f32 kernel's reduction: the nearest double and the rest.
-const LN2_64_HI: f64 = f64::from_bits(tables::LN2_64_HI);
-/// The rest of ln(2)/64 after [`LN2_64_HI`], rounded.
-const LN2_64_LO: f64 = f64::from_bits(tables::LN2_64_LO);
+/// `2^(i/1024)`, i = 0..1024, rounded: the f32 kernel's table.
+static EXP2_1024: [f64; 1024] = {
+    let mut out = [0.0; 1024];
+    let mut i = 0;
+    while i < 1024 {
+        out[i] = f64::from_bits(tables::EXP2_1024THS[i]);
+        i += 1;
+    }
+    out
+};
+/// 1024/ln(2), rounded: the f32 kernel's reduction.
+const INV_LN2_1024: f64 = f64::from_bits(tables::INV_LN2_1024);
+/// ln(2)/1024 in two parts for the f32 kernel's reduction: the nearest double and the rest.
+const LN2_1024_HI: f64 = f64::from_bits(tables::LN2_1024_HI);
+/// The rest of ln(2)/1024 after [`LN2_1024_HI`], rounded.
+const LN2_1024_LO: f64 = f64::from_bits(tables::LN2_1024_LO);
 
 /// `f32(exp(x))` per lane (as f64 lanes holding f32 values) and where it is decided.
 #[inline(always)]
@@ -146,16 +159,15 @@ fn exp_f32_kernel<V: Simd>(x: V) -> (V, V::M) {
     let xc = x
         .min(V::splat(EXP_F32_INF_ABOVE))
         .max(V::splat(EXP_F32_ZERO_BELOW));
-    // x = k ln2/64 + r, |r| <= ln2/128 (slightly more: 64/ln2 is rounded).
-    let (kd, zbits) = nearest_integer(xc, INV_LN2_64);
+    // x = k ln2/1024 + r, |r| <= ln2/2048 (slightly more: 1024/ln2 is rounded).
+    let (kd, zbits) = nearest_integer(xc, INV_LN2_1024);
     let nk = V::splat(0.0).sub(kd);
-    let r = nk.fma(V::splat(LN2_64_LO), nk.fma(V::splat(LN2_64_HI), xc));
-    let mut p = V::splat(INV_FACTORIAL[4]);
-    for &c in INV_FACTORIAL[..4].iter().rev() {
-        p = p.fma(r, V::splat(c));
-    }
-    let (j, scale) = split_k::<V>(zbits, 6);
-    let y = V::gather(&EXP2_HI, j).mul(p).mul(scale);
+    let r = nk.fma(V::splat(LN2_1024_LO), nk.fma(V::splat(LN2_1024_HI), xc));
+    // e^r = 1 + r + r^2/2 (Horner).
+    let one = V::splat(1.0);
+    let p = r.fma(V::splat(0.5), one).fma(r, one);
+    let (j, scale) = split_k::<V>(zbits, 10);
+    let y = V::gather(&EXP2_1024, j).mul(p).mul(scale);
     let lo = y.mul(V::splat(1.0 - EXP_F32_EPS)).round_f32();
     let hi = y.mul(V::splat(1.0 + EXP_F32_EPS)).round_f32();
     // Past the clamp the test decides by itself: from x = 100 up, y is

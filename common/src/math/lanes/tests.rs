@@ -286,8 +286,17 @@ fn the_tables_hold_what_they_claim() {
     assert_eq!(PI_64[0].to_bits() & ((1 << 11) - 1), 0);
     assert!((LN2_64[0] + LN2_64[1] - std::f64::consts::LN_2 / 64.0).abs() < 1e-19);
     assert!((PI_64[0] + PI_64[1] - std::f64::consts::PI / 64.0).abs() < 1e-17);
-    assert_eq!(LN2_64_HI, std::f64::consts::LN_2 / 64.0);
-    assert!(LN2_64_LO.abs() < LN2_64_HI * f64::EPSILON);
+    // The f32 kernel's table: the correctly rounded 2^(i/1024), and its reduction.
+    for (i, &t) in EXP2_1024.iter().enumerate() {
+        assert_eq!(
+            t.to_bits(),
+            core_math::exp2(i as f64 / 1024.0).to_bits(),
+            "2^({i}/1024)"
+        );
+    }
+    assert_eq!(LN2_1024_HI, std::f64::consts::LN_2 / 1024.0);
+    assert!(LN2_1024_LO.abs() < LN2_1024_HI * f64::EPSILON);
+    assert_eq!(INV_LN2_1024, 1024.0 / std::f64::consts::LN_2);
 }
 
 #[test]
@@ -307,6 +316,14 @@ fn exp_has_the_scalar_bits_on_every_path() {
 fn f32_exp_has_the_scalar_bits_on_every_path() {
     // Every 4099th f32 (a million, spread over all exponents), the thresholds, specials.
     let mut xs: Vec<f32> = (0..=u32::MAX).step_by(4099).map(f32::from_bits).collect();
+    // Where the kernel's error can matter (2^-20 <= |x| <= 110, below that
+    // e^x rounds to 1 and past it saturates), every 97th f32 of each sign:
+    // 4.7 million, so a too narrow rounding test fails here, not only in the
+    // exhaustive test (checked: a test half-width of 2^-52 fails both).
+    let (lo, hi) = (2f32.powi(-20).to_bits(), 110f32.to_bits());
+    for sign in [0, 1u32 << 31] {
+        xs.extend((lo..=hi).step_by(97).map(|b| f32::from_bits(b | sign)));
+    }
     for t in [
         100.0f32, -110.0, 88.72, 88.73, -87.33, -103.28, -103.97, 0.0, -0.0,
     ] {
@@ -364,7 +381,7 @@ unsafe fn fallback_counts(n: usize) -> (u32, u32, u32) {
 #[cfg(target_arch = "x86_64")]
 fn the_rounding_tests_rarely_fall_back() {
     // Not a correctness condition (a fallback is exact too), but the speed-up
-    // depends on it: expected rates are about 2^-9.5 (exp), 2^-17 (f32 exp)
+    // depends on it: expected rates are about 2^-9.5 (exp), 2^-11 (f32 exp)
     // and 2^-9 (sincos).
     if Path::detect() == Path::Portable {
         return;
