@@ -160,14 +160,19 @@ fn exp_f32_kernel<V: Simd>(x: V) -> (V, V::M) {
         .min(V::splat(EXP_F32_INF_ABOVE))
         .max(V::splat(EXP_F32_ZERO_BELOW));
     // x = k ln2/1024 + r, |r| <= ln2/2048 (slightly more: 1024/ln2 is rounded).
-    let (kd, zbits) = nearest_integer(xc, INV_LN2_1024);
-    let nk = V::splat(0.0).sub(kd);
+    // -k as `SHIFT - z` (exact, Sterbenz), one subtraction where
+    // `nearest_integer`'s k and then 0 - k were two on the chain.
+    let z = xc.fma(V::splat(INV_LN2_1024), V::splat(SHIFT));
+    let (nk, zbits) = (V::splat(SHIFT).sub(z), z.bits());
     let r = nk.fma(V::splat(LN2_1024_LO), nk.fma(V::splat(LN2_1024_HI), xc));
     // e^r = 1 + r + r^2/2 (Horner).
     let one = V::splat(1.0);
     let p = r.fma(V::splat(0.5), one).fma(r, one);
     let (j, scale) = split_k::<V>(zbits, 10);
-    let y = V::gather(&EXP2_1024, j).mul(p).mul(scale);
+    // T 2^e is exact (2^e is a power of two and T 2^e a normal double for
+    // every k of the clamp), so (T 2^e) p rounds exactly as (T p) 2^e, one
+    // multiplication later on the polynomial's chain.
+    let y = V::gather(&EXP2_1024, j).mul(scale).mul(p);
     let lo = y.mul(V::splat(1.0 - EXP_F32_EPS)).round_f32();
     let hi = y.mul(V::splat(1.0 + EXP_F32_EPS)).round_f32();
     // Past the clamp the test decides by itself: from x = 100 up, y is
