@@ -49,15 +49,24 @@ cleanup() {
 }
 trap cleanup EXIT
 
-say "building release binaries"
-cargo build --release --quiet -p master -p worker
-M=target/release/master
+# scripts/test.sh has built the binaries already (MBH_BIN_DIR); building
+# them again as `-p master -p worker` would resolve other features and
+# compile tonic, proto, master and worker a second time.
+if [ -n "${MBH_BIN_DIR:-}" ]; then
+    BIN=$MBH_BIN_DIR
+    say "using the binaries in $BIN"
+else
+    say "building release binaries"
+    cargo build --release --quiet -p master -p worker
+    BIN=target/release
+fi
+M="$BIN"/master
 
 say "building a base image from the binaries' shared libraries"
 root="$work/root"
 mkdir -p "$root/tmp" "$root/etc"
 chmod 1777 "$root/tmp"
-for lib in $(ldd target/release/master target/release/worker | awk '/=>/ {print $3} /^[ \t]*\/lib/ {print $1}' | sort -u); do
+for lib in $(ldd "$BIN"/master "$BIN"/worker | awk '/=>/ {print $3} /^[ \t]*\/lib/ {print $1}' | sort -u); do
     cp --parents -L "$lib" "$root/"
 done
 echo "mbh:x:10001:10001:mbhyperneat:/data:/nonexistent" > "$root/etc/passwd"
@@ -65,7 +74,7 @@ echo "mbh:x:10001:" > "$root/etc/group"
 tar -C "$root" -c . | docker import - "mbh-base:$tag" >/dev/null
 bins="$work/bins"
 mkdir -p "$bins/out/data"
-cp target/release/master target/release/worker "$bins/out/"
+cp "$BIN"/master "$BIN"/worker "$bins/out/"
 tar -C "$bins" -c . | docker import - "mbh-bins:$tag" >/dev/null
 
 say "building the image from deploy/Dockerfile's runtime stage"

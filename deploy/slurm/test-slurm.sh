@@ -75,8 +75,17 @@ cleanup() {
 trap cleanup EXIT
 trap 'exit 130' INT TERM   # a signal also runs the cleanup
 
-say "building release binaries"
-cargo build --release --quiet -p master -p worker
+# scripts/test.sh has built the binaries already (MBH_BIN_DIR); building
+# them again as `-p master -p worker` would resolve other features and
+# compile tonic, proto, master and worker a second time.
+if [ -n "${MBH_BIN_DIR:-}" ]; then
+    BIN=$MBH_BIN_DIR
+    say "using the binaries in $BIN"
+else
+    say "building release binaries"
+    cargo build --release --quiet -p master -p worker
+    BIN=target/release
+fi
 
 say "building an image from the host's Slurm $SLURM_VERSION, MUNGE and their libraries"
 root="$work/root"
@@ -100,7 +109,7 @@ for t in "${tools[@]}"; do
 done
 # Every plugin but PMIx's (its library is not installed: it only logs errors).
 files+=($(ls "$plugins"/*.so | grep -v '/mpi_pmix'))
-for f in "${files[@]}" target/release/master target/release/worker; do
+for f in "${files[@]}" "$BIN"/master "$BIN"/worker; do
     # The project's binaries live on the shared directory; only their
     # libraries go into the image.
     case "$f" in target/*) ;; *) cp --parents -L "$f" "$root/" ;; esac   # links (Debian alternatives) become files
@@ -123,7 +132,7 @@ tar -C "$root" -c . | docker import - "mbh-slurm:$tag" >/dev/null
 
 say "configuring a cluster of one controller and three nodes"
 mkdir -p "$shared/bin"
-cp target/release/master target/release/worker "$shared/bin/"
+cp "$BIN"/master "$BIN"/worker "$shared/bin/"
 cp deploy/slurm/mbh.sbatch "$shared/"
 cores=$(nproc)
 cat >"$shared/slurm.conf" <<EOF
@@ -181,7 +190,7 @@ for _ in $(seq 60); do
 done
 [ "$(ctl sinfo -h -o '%T' | sort -u)" = idle ] || { say "nodes not idle: $(ctl sinfo -h 2>&1)"; exit 1; }
 say "cluster up: $(ctl sinfo -h -o '%D nodes %T, %c CPUs each')"
-M=target/release/master
+M="$BIN"/master
 # Submits mbh.sbatch (the repository's file, unmodified) with extra sbatch
 # options; prints the job id.
 submit() {
