@@ -91,8 +91,8 @@ w(f"pub const INV_LN2_64: u64 = {bits(float(64 / L))};")
 w("")
 w("/// `2^(i/1024)` rounded to the nearest double, i = 0..1024 (the f32 kernel's table).")
 w("pub const EXP2_1024THS: [u64; 1024] = [")
-for i in range(0, 1024, 4):
-    w("    " + " ".join(f"{bits(float(D(2) ** (D(i + k) / 1024)))}," for k in range(4)))
+for i in range(1024):
+    w(f"    {bits(float(D(2) ** (D(i) / 1024)))},")
 w("];")
 h = float(L / 1024)
 w("/// ln(2)/1024 rounded, and the rest rounded (the f32 kernel's reduction).")
