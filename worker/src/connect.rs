@@ -11,6 +11,7 @@
 
 use std::collections::HashMap;
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, mpsc as std_mpsc};
 use std::time::{Duration, Instant};
 
@@ -94,6 +95,8 @@ pub enum ConnectError {
 
 /// One genome to evaluate.
 struct Job {
+    /// The session that queued it (see [`Pool::begin_session`]).
+    session: u64,
     lease: u64,
     index: usize,
     genome: v1::Genome,
@@ -104,6 +107,8 @@ struct Job {
 
 /// One finished genome.
 struct Done {
+    /// The session whose lease it belongs to.
+    session: u64,
     lease: u64,
     index: usize,
     outcome: Result<v1::Evaluation, String>,
@@ -111,17 +116,28 @@ struct Done {
 }
 
 /// Evaluation threads fed from a channel; results come back to the async side.
+///
+/// Lease ids are a master's: one restarted from its database numbers its
+/// leases from 1 again, so a genome queued in an earlier session could
+/// finish under the id of a different lease of the new one, at an index it
+/// may not have (a CI run saw a worker panic on "index 37, len 1") or over
+/// another genome's result. Each job and result therefore carries its
+/// session, a result of an earlier session is dropped, and a job of an
+/// earlier session still queued is skipped unevaluated.
 struct Pool {
     jobs: std_mpsc::Sender<Job>,
+    session: Arc<AtomicU64>,
 }
 
 impl Pool {
     fn new(slots: usize, done: mpsc::UnboundedSender<Done>) -> Pool {
         let (tx, rx) = std_mpsc::channel::<Job>();
         let rx = Arc::new(Mutex::new(rx));
+        let session = Arc::new(AtomicU64::new(0));
         for i in 0..slots {
             let rx = Arc::clone(&rx);
             let done = done.clone();
+            let current = Arc::clone(&session);
             std::thread::Builder::new()
                 .name(format!("eval-{i}"))
                 .spawn(move || {
@@ -130,6 +146,9 @@ impl Pool {
                             Ok(Ok(job)) => job,
                             _ => return,
                         };
+                        if job.session != current.load(Ordering::Acquire) {
+                            continue;
+                        }
                         let t = Instant::now();
                         let outcome = proto::genome_from_wire(
                             &job.genome,
@@ -145,6 +164,7 @@ impl Pool {
                         let micros = t.elapsed().as_micros() as u64;
                         if done
                             .send(Done {
+                                session: job.session,
                                 lease: job.lease,
                                 index: job.index,
                                 outcome,
@@ -158,7 +178,12 @@ impl Pool {
                 })
                 .expect("spawn an evaluation thread");
         }
-        Pool { jobs: tx }
+        Pool { jobs: tx, session }
+    }
+
+    /// Starts a new session: from now on the jobs of earlier ones are skipped.
+    fn begin_session(&self) -> u64 {
+        self.session.fetch_add(1, Ordering::AcqRel) + 1
     }
 }
 
@@ -302,6 +327,7 @@ async fn session(
         }
     };
     tracing::info!(worker_id = %welcome.worker_id, url = %opts.url, "connected");
+    let epoch = pool.begin_session();
     let mut heartbeat = tokio::time::interval(Duration::from_millis(
         welcome.heartbeat_ms.clamp(100, 60_000) as u64,
     ));
@@ -336,7 +362,7 @@ async fn session(
                         if draining {
                             continue;
                         }
-                        match accept(a, pool, &mut leases) {
+                        match accept(a, pool, epoch, &mut leases) {
                             Ok(Some(answer)) => {
                                 if out_tx.send(answer).await.is_err() {
                                     return Ok(Ended::Lost("the stream to the master closed".into()));
@@ -364,35 +390,30 @@ async fn session(
                 None => return Ok(Ended::Lost("the master closed the stream".into())),
             },
             Some(d) = done_rx.recv() => {
-                let Some(work) = leases.get_mut(&d.lease) else { continue };
-                work.micros += d.micros;
-                match d.outcome {
-                    Ok(e) => work.results[d.index] = Some(e),
-                    Err(why) => work.failed = Some(why),
+                let lease = d.lease;
+                if !record(&mut leases, epoch, d) {
+                    continue;
                 }
-                work.left -= 1;
-                if work.left == 0 {
-                    let mut work = leases.remove(&d.lease).expect("present");
-                    let body = match work.failed.take() {
-                        Some(reason) => v1::worker_message::Body::Reject(v1::Reject { lease_id: d.lease, attempt: work.attempt, reason }),
-                        None => {
-                            let mut evaluations: Vec<v1::GenomeResult> = std::mem::take(&mut work.results)
-                                .into_iter()
-                                .enumerate()
-                                .map(|(i, e)| v1::GenomeResult { index: i as u32, evaluation: e })
-                                .collect();
-                            fault(flip, &work, d.lease, &mut evaluations);
-                            v1::worker_message::Body::Result(v1::Result {
-                                lease_id: d.lease,
-                                attempt: work.attempt,
-                                evaluations,
-                                busy_micros: work.micros,
-                            })
-                        }
-                    };
-                    if out_tx.send(worker_message(body)).await.is_err() {
-                        return Ok(Ended::Lost("the stream to the master closed".into()));
+                let mut work = leases.remove(&lease).expect("present");
+                let body = match work.failed.take() {
+                    Some(reason) => v1::worker_message::Body::Reject(v1::Reject { lease_id: lease, attempt: work.attempt, reason }),
+                    None => {
+                        let mut evaluations: Vec<v1::GenomeResult> = std::mem::take(&mut work.results)
+                            .into_iter()
+                            .enumerate()
+                            .map(|(i, e)| v1::GenomeResult { index: i as u32, evaluation: e })
+                            .collect();
+                        fault(flip, &work, lease, &mut evaluations);
+                        v1::worker_message::Body::Result(v1::Result {
+                            lease_id: lease,
+                            attempt: work.attempt,
+                            evaluations,
+                            busy_micros: work.micros,
+                        })
                     }
+                };
+                if out_tx.send(worker_message(body)).await.is_err() {
+                    return Ok(Ended::Lost("the stream to the master closed".into()));
                 }
             }
             _ = heartbeat.tick() => {
@@ -410,10 +431,36 @@ async fn session(
     }
 }
 
+/// Records a finished genome in its lease; true when that completes the
+/// lease. A result of an earlier session, of a lease no longer held
+/// (revoked), or at an index the lease does not have, changes nothing.
+fn record(leases: &mut HashMap<u64, LeaseWork>, session: u64, d: Done) -> bool {
+    if d.session != session {
+        return false;
+    }
+    let Some(work) = leases.get_mut(&d.lease) else {
+        return false;
+    };
+    let Some(slot) = work.results.get_mut(d.index) else {
+        return false;
+    };
+    if slot.is_some() {
+        return false;
+    }
+    work.micros += d.micros;
+    match d.outcome {
+        Ok(e) => *slot = Some(e),
+        Err(why) => work.failed = Some(why),
+    }
+    work.left -= 1;
+    work.left == 0
+}
+
 /// Queues an Assign's genomes; an Assign that cannot be read is answered at once with a Reject.
 fn accept(
     a: v1::Assign,
     pool: &Pool,
+    session: u64,
     leases: &mut HashMap<u64, LeaseWork>,
 ) -> Result<Option<v1::WorkerMessage>, String> {
     let n = a.genomes.len();
@@ -463,6 +510,7 @@ fn accept(
     for (index, genome) in a.genomes.into_iter().enumerate() {
         pool.jobs
             .send(Job {
+                session,
                 lease: a.lease_id,
                 index,
                 genome,
@@ -482,5 +530,85 @@ fn classify(s: tonic::Status) -> Refusal {
         | Code::PermissionDenied
         | Code::InvalidArgument => Refusal::Final(format!("{:?}: {}", s.code(), s.message())),
         _ => Refusal::Retry(format!("{:?}: {}", s.code(), s.message())),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn lease_of(n: usize) -> LeaseWork {
+        LeaseWork {
+            attempt: 1,
+            run: 1,
+            generation: 0,
+            results: vec![None; n],
+            left: n,
+            micros: 0,
+            failed: None,
+        }
+    }
+
+    fn done(session: u64, lease: u64, index: usize) -> Done {
+        Done {
+            session,
+            lease,
+            index,
+            outcome: Ok(v1::Evaluation::default()),
+            micros: 5,
+        }
+    }
+
+    /// A restarted master numbers its leases from 1 again: a genome of an
+    /// earlier session that finishes under a lease id of the new one (the
+    /// CI failure: index 37 of a one-genome lease) changes nothing, nor
+    /// does an index the lease lacks or a second result for one genome.
+    #[test]
+    fn results_of_earlier_sessions_and_foreign_indices_change_nothing() {
+        let mut leases = HashMap::from([(7, lease_of(2))]);
+        assert!(!record(&mut leases, 2, done(1, 7, 37)));
+        assert!(!record(&mut leases, 2, done(1, 7, 0)));
+        assert!(!record(&mut leases, 2, done(2, 7, 37)));
+        assert!(!record(&mut leases, 2, done(2, 8, 0)));
+        let w = &leases[&7];
+        assert_eq!((w.left, w.micros), (2, 0));
+        assert!(w.results.iter().all(Option::is_none));
+        assert!(!record(&mut leases, 2, done(2, 7, 1)));
+        assert!(!record(&mut leases, 2, done(2, 7, 1)), "a second result");
+        assert_eq!(leases[&7].left, 1);
+        assert!(
+            record(&mut leases, 2, done(2, 7, 0)),
+            "the lease is complete"
+        );
+    }
+
+    /// A job queued by an earlier session is skipped, not evaluated.
+    #[test]
+    fn the_pool_skips_jobs_of_earlier_sessions() {
+        let (tx, mut rx) = mpsc::unbounded_channel();
+        let pool = Pool::new(1, tx);
+        let old = pool.begin_session();
+        let new = pool.begin_session();
+        for (session, lease) in [(old, 1), (new, 2)] {
+            pool.jobs
+                .send(Job {
+                    session,
+                    lease,
+                    index: 0,
+                    genome: v1::Genome::default(),
+                    domain: common::Domain::DualTask,
+                    method: common::Method::OneModule,
+                    profile: common::ProfileKind::Original,
+                })
+                .unwrap();
+        }
+        let d = rx.blocking_recv().expect("the new session's job answered");
+        assert_eq!((d.session, d.lease), (new, 2));
+        assert!(d.outcome.is_err(), "an empty genome does not decode");
+        drop(pool);
+        assert!(
+            rx.blocking_recv().is_none(),
+            "the old job was never answered"
+        );
     }
 }
