@@ -49,17 +49,11 @@ cleanup() {
 }
 trap cleanup EXIT
 
-# scripts/test.sh has built the binaries already (MBH_BIN_DIR); building
-# them again as `-p master -p worker` would resolve other features and
-# compile tonic, proto, master and worker a second time.
-if [ -n "${MBH_BIN_DIR:-}" ]; then
-    BIN=$MBH_BIN_DIR
-    say "using the binaries in $BIN"
-else
-    say "building release binaries"
-    cargo build --release --quiet -p master -p worker
-    BIN=target/release
-fi
+# scripts/test.sh has built the binaries (MBH_BIN_DIR); building them again
+# as `-p master -p worker` would resolve other features and compile tonic,
+# proto, master and worker a second time. By hand, they are built here.
+BIN=${MBH_BIN_DIR:-target/release}
+[ -n "${MBH_BIN_DIR:-}" ] || { say "building release binaries"; cargo build --release --quiet -p master -p worker; }
 M="$BIN"/master
 
 say "building a base image from the binaries' shared libraries"

@@ -75,17 +75,11 @@ cleanup() {
 trap cleanup EXIT
 trap 'exit 130' INT TERM   # a signal also runs the cleanup
 
-# scripts/test.sh has built the binaries already (MBH_BIN_DIR); building
-# them again as `-p master -p worker` would resolve other features and
-# compile tonic, proto, master and worker a second time.
-if [ -n "${MBH_BIN_DIR:-}" ]; then
-    BIN=$MBH_BIN_DIR
-    say "using the binaries in $BIN"
-else
-    say "building release binaries"
-    cargo build --release --quiet -p master -p worker
-    BIN=target/release
-fi
+# scripts/test.sh has built the binaries (MBH_BIN_DIR); building them again
+# as `-p master -p worker` would resolve other features and compile tonic,
+# proto, master and worker a second time. By hand, they are built here.
+BIN=${MBH_BIN_DIR:-target/release}
+[ -n "${MBH_BIN_DIR:-}" ] || { say "building release binaries"; cargo build --release --quiet -p master -p worker; }
 
 say "building an image from the host's Slurm $SLURM_VERSION, MUNGE and their libraries"
 root="$work/root"
