@@ -36,7 +36,16 @@ impl Schedule {
 
 /// One run of the dual task, long enough to be disturbed many times.
 fn experiment(dir: &TempDir, name: &str, population: u32, generations: u32) -> PathBuf {
-    let p = dir.join(&format!("{name}.toml"));
+    experiment_at(
+        dir.join(&format!("{name}.toml")),
+        name,
+        population,
+        generations,
+    )
+}
+
+/// [`experiment`] written to the file `p`.
+fn experiment_at(p: PathBuf, name: &str, population: u32, generations: u32) -> PathBuf {
     std::fs::write(
         &p,
         format!(
@@ -152,12 +161,8 @@ fn twenty_four_worker_kills_change_nothing() {
     assert!(stored > last_hit, "{stored} generations stored");
     // The same experiment (name, seed, domain, method), cut to the stored generations.
     let cut = dir.join("cut");
-    std::fs::create_dir_all(cut.as_path()).unwrap();
-    let text = std::fs::read_to_string(&toml)
-        .unwrap()
-        .replace("generations = 800", &format!("generations = {stored}"));
-    let cut_toml = cut.join("worker-kills.toml");
-    std::fs::write(&cut_toml, text).unwrap();
+    std::fs::create_dir_all(&cut).unwrap();
+    let cut_toml = experiment_at(cut.join("worker-kills.toml"), "worker-kills", 300, stored);
     let reference = standalone_history(&dir, &cut_toml, 2);
     assert_eq!(
         reference.len(),
