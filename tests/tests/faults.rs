@@ -124,7 +124,8 @@ fn twenty_four_worker_kills_change_nothing() {
     // compared, and the test does not wait for the rest of a run long
     // enough to outlast 24 kills on a fast machine.
     let dir = TempDir::new("faults-workers");
-    let toml = experiment(&dir, "worker-kills", 300, 800);
+    let (name, population) = ("worker-kills", 300);
+    let toml = experiment(&dir, name, population, 800);
     let port = free_port();
     let db = dir.join("served.sqlite");
     let mut m = start_master(&dir, port, &db, &[], "master.log");
@@ -162,7 +163,7 @@ fn twenty_four_worker_kills_change_nothing() {
     // The same experiment (name, seed, domain, method), cut to the stored generations.
     let cut = dir.join("cut");
     std::fs::create_dir_all(&cut).unwrap();
-    let cut_toml = experiment_at(cut.join("worker-kills.toml"), "worker-kills", 300, stored);
+    let cut_toml = experiment_at(cut.join(format!("{name}.toml")), name, population, stored);
     let reference = standalone_history(&dir, &cut_toml, 2);
     assert_eq!(
         reference.len(),
