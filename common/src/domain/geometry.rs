@@ -230,6 +230,21 @@ fn ray_readings_v<V: Simd>(walls: &[Wall], p: Point, dx: &[f64], dy: &[f64], ran
 #[inline]
 pub fn touches(w: &Wall, p: Point, radius: f64) -> bool {
     let (a, b) = (w.a, w.b);
+    // Outside the wall's box grown by the radius plus a unit, the answer is
+    // false without the division below, and exactly so: every point the
+    // test computes (the projection a + u e with u in [0, 1], or an end)
+    // lies in the box, since rounding keeps a value between two doubles
+    // between them; so |dx| > radius + 1 and fl(dx dx + dy dy) >= fl(r r).
+    // In two rooms the cell's one listed wall is this far in 99.9% of
+    // steps (`docs/performance.md` section 6, fifth round).
+    let m = radius + CULL_MARGIN;
+    if p.0 < a.0.min(b.0) - m
+        || p.0 > a.0.max(b.0) + m
+        || p.1 < a.1.min(b.1) - m
+        || p.1 > a.1.max(b.1) + m
+    {
+        return false;
+    }
     let (ex, ey) = (b.0 - a.0, b.1 - a.1);
     let u = ((p.0 - a.0) * ex + (p.1 - a.1) * ey) / (ex * ex + ey * ey);
     let r2 = radius * radius;
