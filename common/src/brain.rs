@@ -297,11 +297,8 @@ impl<N: Scalar> Brain<N> {
             } else {
                 // The pass's columns at once: padding columns compute a
                 // sigmoid nobody reads, cheaper than a scalar call.
-                // The batch sees the pass's true target count, so a vector
-                // of saturated sums and padding can skip its `exp`.
                 let sums: [N; MAX_TARGETS] = std::array::from_fn(|t| acc[t] + self.bias[t]);
-                let targets = if last { self.n_targets } else { n_hidden };
-                let v = N::sigmoid_batch::<W>(&sums, targets);
+                let v = N::sigmoid_batch::<W>(&sums, cols);
                 // Fixed-length copies (no memcpy call): hidden values past
                 // n_hidden are never read; outputs past the targets stay 0.
                 self.hidden.copy_from_slice(&v[..MAX_HIDDEN]);

@@ -54,7 +54,7 @@ pub trait Scalar:
     /// Substrate neuron activation, `1/(1+exp(-4.9x))`.
     fn sigmoid(self) -> Self;
     /// [`Scalar::sigmoid`] of the first `n` of [`EXP_BATCH`] values (at
-    /// least: the rest are unspecified, but finite) with the lane `exp`, `W` lanes at a
+    /// least: the rest are unspecified) with the lane `exp`, `W` lanes at a
     /// time (`crate::math::lanes`; W = 0: one scalar call each), with
     /// exactly the bits of the scalar formula. Width 4 or 8 belongs inside a
     /// function compiled with AVX2+FMA or AVX-512 (elsewhere the result is
@@ -190,8 +190,7 @@ impl Scalar for f32 {
         if W == 0 {
             return v.map(Scalar::sigmoid);
         }
-        let e =
-            lanes::sigmoid_exp_f32_wide::<W, EXP_BATCH>(&v.map(|x| -(SIGMOID_SLOPE as f32) * x), n);
+        let e = lanes::exp_f32_wide::<W, EXP_BATCH>(&v.map(|x| -(SIGMOID_SLOPE as f32) * x), n);
         e.map(|e| 1.0f32 / (1.0f32 + e))
     }
     /// The same f32 and f64 operations around the lane transcendentals.

@@ -182,46 +182,15 @@ fn exp_f32_kernel<V: Simd>(x: V) -> (V, V::M) {
     (hi, V::and(x.eq(x), lo.eq(hi)))
 }
 
-/// Below this argument the sigmoids need no `exp`: e^x < e^-16.7 < 2^-24
-/// (2^-24 = e^-16.636), so `f32(exp(x))` is at most 2^-24 (rounding is
-/// monotone) and `1f + e` rounds to 1 (2^-24 is half an ulp of 1, and a tie
-/// goes to the even 1): `1/(1+e)` and `2/(1+e)-1` give 1, as they do for e = 0.
-pub const SIGMOID_F32_ONE_BELOW: f64 = -16.7;
-/// Above this argument `f32(exp(x))` is +inf: e^88.8 = 3.7e38 is past
-/// 2^128 (1 - 2^-25) = 3.40282357e38, from which f32 rounding overflows.
-pub const SIGMOID_F32_INF_ABOVE: f64 = 88.8;
-
 /// `f32(exp(x as f64))` of the first `n` of `N` arguments (`N` a multiple
-/// of `V::W`; the rest are left 0), bit for bit the scalar call. With
-/// `SIGMOID`, what the sigmoids need instead: a vector whose first `n`
-/// lanes all lie outside [[`SIGMOID_F32_ONE_BELOW`],
-/// [`SIGMOID_F32_INF_ABOVE`]] skips the kernel and holds +0 in the lanes
-/// below (for which both sigmoids give what they give for the true e, 1)
-/// and +inf in those above (the true e); lanes from `n` on are then 0 or
-/// +inf, and otherwise the true `exp`.
+/// of `V::W`; the rest are left 0), bit for bit the scalar call.
 #[inline(always)]
-fn exp_f32_v<V: Simd, const N: usize, const SIGMOID: bool>(x: &[f32; N], n: usize) -> [f32; N] {
+fn exp_f32_v<V: Simd, const N: usize>(x: &[f32; N], n: usize) -> [f32; N] {
     let mut out = [0.0f32; N];
     for c in (0..n.min(N)).step_by(V::W) {
-        let xv = V::load_f32(&x[c..]);
-        let live = if SIGMOID { (n - c).min(V::W) } else { V::W };
-        if SIGMOID {
-            // Saturated sums are common (a quarter to two fifths of the
-            // maze domains' vectors, a tenth of the patrol domains'):
-            // `docs/performance.md` section 6, fifth round.
-            let (lo, hi) = (
-                V::splat(SIGMOID_F32_ONE_BELOW),
-                V::splat(SIGMOID_F32_INF_ABOVE),
-            );
-            if undecided::<V>(V::or(lo.gt(xv), xv.gt(hi)), live) == 0 {
-                let zero = V::splat(0.0);
-                V::select(xv.gt(zero), V::splat(f64::INFINITY), zero).store_f32(&mut out[c..]);
-                continue;
-            }
-        }
-        let (v, ok) = exp_f32_kernel(xv);
+        let (v, ok) = exp_f32_kernel(V::load_f32(&x[c..]));
         v.store_f32(&mut out[c..]);
-        let mut bad = undecided::<V>(ok, live);
+        let mut bad = undecided::<V>(ok, V::W);
         while bad != 0 {
             let i = c + bad.trailing_zeros() as usize;
             out[i] = super::exp(x[i] as f64) as f32;
@@ -627,25 +596,9 @@ pub const EXP_BATCH: usize = 16;
 pub fn exp_f32_wide<const W: usize, const N: usize>(x: &[f32; N], n: usize) -> [f32; N] {
     match W {
         #[cfg(target_arch = "x86_64")]
-        8 => exp_f32_v::<Avx512, N, false>(x, n),
+        8 => exp_f32_v::<Avx512, N>(x, n),
         #[cfg(target_arch = "x86_64")]
-        4 => exp_f32_v::<Avx2, N, false>(x, n),
-        _ => x.map(|v| super::exp(v as f64) as f32),
-    }
-}
-
-/// What `1f/(1f+e)` and `2f/(1f+e)-1f` need of e = `f32(exp(x as f64))`
-/// for the first `n` of `N` arguments, as [`exp_f32_wide`]: the same f32
-/// results follow from these e as from the true ones (a vector of
-/// saturated arguments skips the kernel: +0 stands for any e of at most
-/// 2^-24); lanes from `n` on are unspecified, in [0, +inf].
-#[inline(always)]
-pub fn sigmoid_exp_f32_wide<const W: usize, const N: usize>(x: &[f32; N], n: usize) -> [f32; N] {
-    match W {
-        #[cfg(target_arch = "x86_64")]
-        8 => exp_f32_v::<Avx512, N, true>(x, n),
-        #[cfg(target_arch = "x86_64")]
-        4 => exp_f32_v::<Avx2, N, true>(x, n),
+        4 => exp_f32_v::<Avx2, N>(x, n),
         _ => x.map(|v| super::exp(v as f64) as f32),
     }
 }
@@ -714,28 +667,6 @@ pub fn exp_f32_batch(path: Path, x: &[f32; EXP_BATCH]) -> [f32; EXP_BATCH] {
     }
 }
 
-/// [`sigmoid_exp_f32_wide`] of 16 arguments on `path` (the tests' entry).
-///
-/// # Panics
-/// If `path` is one this CPU does not have (see [`Path::available`]).
-pub fn sigmoid_exp_f32_batch(path: Path, x: &[f32; EXP_BATCH], n: usize) -> [f32; EXP_BATCH] {
-    match path {
-        #[cfg(target_arch = "x86_64")]
-        Path::Avx512 => {
-            assert!(std::arch::is_x86_feature_detected!("avx512f"));
-            // SAFETY: AVX-512F (and FMA, which Path::Avx512 implies) checked.
-            unsafe { sigmoid_exp_f32_avx512(x, n) }
-        }
-        #[cfg(target_arch = "x86_64")]
-        Path::Avx2 => {
-            assert!(std::arch::is_x86_feature_detected!("avx2"));
-            // SAFETY: AVX2 (and FMA, which Path::Avx2 implies) checked.
-            unsafe { sigmoid_exp_f32_avx2(x, n) }
-        }
-        _ => x.map(|v| super::exp(v as f64) as f32),
-    }
-}
-
 /// `exp(x)` of 16 arguments on `path`, bit for bit [`super::exp`].
 ///
 /// # Panics
@@ -768,18 +699,6 @@ unsafe fn exp_f32_avx512(x: &[f32; EXP_BATCH]) -> [f32; EXP_BATCH] {
 #[target_feature(enable = "avx2,fma")]
 unsafe fn exp_f32_avx2(x: &[f32; EXP_BATCH]) -> [f32; EXP_BATCH] {
     exp_f32_wide::<4, EXP_BATCH>(x, EXP_BATCH)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,fma")]
-unsafe fn sigmoid_exp_f32_avx512(x: &[f32; EXP_BATCH], n: usize) -> [f32; EXP_BATCH] {
-    sigmoid_exp_f32_wide::<8, EXP_BATCH>(x, n)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn sigmoid_exp_f32_avx2(x: &[f32; EXP_BATCH], n: usize) -> [f32; EXP_BATCH] {
-    sigmoid_exp_f32_wide::<4, EXP_BATCH>(x, n)
 }
 
 #[cfg(target_arch = "x86_64")]

@@ -404,79 +404,13 @@ fn the_rounding_tests_rarely_fall_back() {
     );
 }
 
-/// The `original` profile's sigmoid and bipolar sigmoid through the lanes
-/// (the saturation-skipping `exp`), the first `n` of 16 sums live, on one path.
-fn sigmoids_f32_on(path: Path, v: &[f32; EXP_BATCH], n: usize) -> [(f32, f32); EXP_BATCH] {
-    let e = sigmoid_exp_f32_batch(
+/// The `original` profile's sigmoid through the lanes, on one path.
+fn sigmoid_f32_on(path: Path, v: &[f32; EXP_BATCH]) -> [f32; EXP_BATCH] {
+    let e = exp_f32_batch(
         path,
         &v.map(|x| -(crate::profile::SIGMOID_SLOPE as f32) * x),
-        n,
     );
-    e.map(|e| (1.0f32 / (1.0f32 + e), 2.0f32 / (1.0f32 + e) - 1.0f32))
-}
-
-#[test]
-fn saturated_sigmoids_have_the_scalar_bits_on_every_path() {
-    // Vectors of sums around both saturation thresholds (a = -4.9 v within
-    // 40 ulps of -16.7 and of 88.8), saturated far past them, in the live
-    // range, NaN and infinities; some vectors wholly saturated, with every
-    // live count from 1 to 16 (the lanes past it are padding, in [0, 1]).
-    let mut rng = Mix(4);
-    let near = |rng: &mut Mix, a: f32| {
-        let v = a / -(crate::profile::SIGMOID_SLOPE as f32);
-        f32::from_bits((v.to_bits() as i64 + (rng.next() % 81) as i64 - 40) as u32)
-    };
-    let one_below = SIGMOID_F32_ONE_BELOW as f32;
-    let inf_above = SIGMOID_F32_INF_ABOVE as f32;
-    let (mut skipped, mut cases) = (0, 0);
-    for trial in 0..60_000 {
-        let n = 1 + trial % EXP_BATCH;
-        let all_saturated = !trial.is_multiple_of(3);
-        let v: [f32; EXP_BATCH] = std::array::from_fn(|_| match rng.next() % 8 {
-            0 => near(&mut rng, one_below),
-            1 => near(&mut rng, inf_above),
-            2 => rng.in_range(3.5, 1e4) as f32,
-            3 => rng.in_range(-1e4, -18.2) as f32,
-            4 => [f32::INFINITY, f32::NEG_INFINITY, f32::MAX, f32::MIN][(rng.next() % 4) as usize],
-            5 if !all_saturated => f32::NAN,
-            _ if all_saturated => {
-                if rng.next().is_multiple_of(2) {
-                    rng.in_range(3.41, 50.0) as f32
-                } else {
-                    -rng.in_range(18.2, 50.0) as f32
-                }
-            }
-            _ => rng.in_range(-5.0, 5.0) as f32,
-        });
-        let a = v.map(|x| -(crate::profile::SIGMOID_SLOPE as f32) * x);
-        skipped += usize::from(a[..n].iter().all(|&a| a < one_below || a > inf_above));
-        for path in Path::available() {
-            let got = sigmoids_f32_on(path, &v, n);
-            for i in 0..EXP_BATCH {
-                let (s, b) = got[i];
-                if i < n {
-                    let same =
-                        |a: f32, b: f32| a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan());
-                    assert!(
-                        same(s, v[i].sigmoid()),
-                        "{path:?} sigmoid({:#x})",
-                        v[i].to_bits()
-                    );
-                    assert!(
-                        same(b, v[i].bipolar_sigmoid()),
-                        "{path:?} bipolar({:#x})",
-                        v[i].to_bits()
-                    );
-                    cases += 1;
-                } else if !v[i].is_nan() {
-                    assert!((0.0..=1.0).contains(&s), "{path:?} padding sigmoid {s}");
-                }
-            }
-        }
-    }
-    // The skip itself was exercised (about a quarter of the vectors).
-    assert!(skipped > 10_000, "only {skipped} wholly saturated vectors");
-    assert!(cases > 0);
+    e.map(|e| 1.0f32 / (1.0f32 + e))
 }
 
 /// Every f32 argument of the `original` sigmoid and bipolar sigmoid (their
@@ -500,8 +434,7 @@ fn every_f32_sigmoid_argument() {
                     let want = v.map(Scalar::sigmoid);
                     let want_bipolar = v.map(Scalar::bipolar_sigmoid);
                     for &path in &paths {
-                        let sat = sigmoids_f32_on(path, &v, EXP_BATCH);
-                        let got = sat.map(|(s, _)| s);
+                        let got = sigmoid_f32_on(path, &v);
                         let e = exp_f32_batch(
                             path,
                             &v.map(|x| -(crate::profile::SIGMOID_SLOPE as f32) * x),
@@ -517,8 +450,7 @@ fn every_f32_sigmoid_argument() {
                                 v[i].to_bits()
                             );
                             assert!(
-                                same(bipolar[i], want_bipolar[i])
-                                    && same(sat[i].1, want_bipolar[i]),
+                                same(bipolar[i], want_bipolar[i]),
                                 "{path:?} bipolar({:#x})",
                                 v[i].to_bits()
                             );
