@@ -448,6 +448,61 @@ fn original_pie_angle(h: f64) -> f64 {
     (-h as f32) as f64
 }
 
+/// [`original_pie_slice_turned`] decides only when the larger of the
+/// rotated goal's f32 coordinates is at least this far from 0.
+const ORIGINAL_PIE_TURNED_MIN: f32 = 1e-3;
+/// ... and the smaller is below the larger by at least this share of it.
+const ORIGINAL_PIE_TURNED_MARGIN: f32 = 1e-3;
+/// ... and the goal and the robot lie within this of the origin in each
+/// coordinate (the arenas are below 1,000).
+const ORIGINAL_PIE_TURNED_REACH: f64 = 2_500.0;
+
+/// [`original_pie_slice`] from `(sin h, cos h)` of the heading instead of
+/// the sine and cosine of its rotation a = f32(-h), when that decides the
+/// slice (else `None`, and the caller computes them).
+///
+/// The rotation by -h instead of a: a = -h + d with |d| <= 2^-24 pi for
+/// |h| <= pi, so (-sin h, cos h) lie within |d| < 2e-7 of (sin a, cos a),
+/// and the rotated goal moves by less than 3e-7 of its length |o| (plus
+/// roundings near 1e-13 absolute, and one f32 ulp, 1.2e-7 relative). The
+/// larger of its coordinates is at least |o|/sqrt 2. So when that one is at
+/// least [`ORIGINAL_PIE_TURNED_MIN`] and the smaller is below it by the
+/// share [`ORIGINAL_PIE_TURNED_MARGIN`], the formula's coordinates have the
+/// same signs and the same larger one, and its q = y / x lies on the same
+/// side of +-1 by far more than the estimate's margin (or is infinite, or x
+/// is 0, which give the same slices): front or back by the sign of x when
+/// x is the larger, right or left by the sign of y when y is. The move's
+/// lanes then skip the rotation's sine and cosine (one lane of the seven
+/// `original` used; `docs/performance.md` section 6, fifth round).
+#[inline]
+pub fn original_pie_slice_turned(g: Point, p: Point, h: f64, (s, c): (f64, f64)) -> Option<usize> {
+    let reach = ORIGINAL_PIE_TURNED_REACH;
+    if !(h.abs() <= std::f64::consts::PI
+        && g.0.abs() <= reach
+        && g.1.abs() <= reach
+        && p.0.abs() <= reach
+        && p.1.abs() <= reach)
+    {
+        return None;
+    }
+    let (sa, ca) = (-s, c);
+    let ox = math::trunc(g.0) - p.0;
+    let oy = math::trunc(g.1) - p.1;
+    let x = ca * ox - sa * oy;
+    let y = sa * ox + ca * oy;
+    let x = ((x + p.0) - (p.0 as f32) as f64) as f32;
+    let y = ((y + p.1) - (p.1 as f32) as f64) as f32;
+    let (ax, ay) = (x.abs(), y.abs());
+    let keep = 1.0 - ORIGINAL_PIE_TURNED_MARGIN;
+    if ax >= ORIGINAL_PIE_TURNED_MIN && ay <= ax * keep {
+        Some(if x > 0.0 { 0 } else { 2 })
+    } else if ay >= ORIGINAL_PIE_TURNED_MIN && ax <= ay * keep {
+        Some(if y > 0.0 { 1 } else { 3 })
+    } else {
+        None
+    }
+}
+
 /// `original`'s pie slice of goal g from p, given `(sin a, cos a)` of the
 /// rotation [`original_pie_angle`] of the heading.
 #[inline(always)]
@@ -680,6 +735,11 @@ impl Profile for Original {
     }
     #[inline]
     fn pie_slice_of(g: Point, body: &mut Body) -> usize {
+        if let Some(sc) = body.heading_sin_cos()
+            && let Some(slice) = original_pie_slice_turned(g, body.pos(), body.h, sc)
+        {
+            return slice;
+        }
         let sc = body.aux_sin_cos(original_pie_angle);
         original_pie_slice(g, body.pos(), sc)
     }
@@ -970,6 +1030,70 @@ mod tests {
         // and of them the hairs of 1e-6 and 1e-7 always, those of 1e-4 40%
         // of the time (4e-5 / 1e-4): about 0.30 n.
         assert!(declined * 3 < n, "declined {declined} of {n}");
+    }
+
+    /// The pie slice from the heading's own sine and cosine gives the
+    /// formula's slice wherever it answers: goals all over and beyond the
+    /// arenas, goals within a hair of each slice boundary, goals at and near
+    /// the robot, headings over [-pi, pi] and at its ends.
+    #[test]
+    fn the_original_pie_slice_from_the_heading_agrees_with_the_formula() {
+        let mut rng = crate::rng::RunRng::new(29);
+        let (mut declined, n) = (0, 400_000);
+        for i in 0..n {
+            let p = (rng.uniform() * 800.0 - 100.0, rng.uniform() * 800.0 - 100.0);
+            let h = match i % 50 {
+                0 => std::f64::consts::PI,
+                1 => -std::f64::consts::PI,
+                2 => 0.0,
+                3 => -0.0,
+                _ => (rng.uniform() * 2.0 - 1.0) * std::f64::consts::PI,
+            };
+            let g = match i % 4 {
+                // Near a boundary: the goal's bearing from the heading at
+                // +-45 or +-135 degrees, by a hair.
+                0 | 1 => {
+                    let hair = (rng.uniform() * 2.0 - 1.0) * [1e-2, 1e-4, 1e-6, 1e-8][rng.below(4)];
+                    let b = h + std::f64::consts::FRAC_PI_4 * (2 * rng.below(4) + 1) as f64 + hair;
+                    let r = 1.0 + rng.uniform() * 600.0;
+                    (p.0 + r * b.cos(), p.1 + r * b.sin())
+                }
+                // At or near the robot.
+                2 if i % 8 == 2 => (
+                    p.0 + rng.uniform() * 2.0 - 1.0,
+                    p.1 + rng.uniform() * 2.0 - 1.0,
+                ),
+                _ => (
+                    rng.uniform() * 1200.0 - 300.0,
+                    rng.uniform() * 1200.0 - 300.0,
+                ),
+            };
+            let want = original_pie_slice(g, p, math::sin_cos(original_pie_angle(h)));
+            match original_pie_slice_turned(g, p, h, math::sin_cos(h)) {
+                Some(got) => assert_eq!(got, want, "g={g:?} p={p:?} h={h:e}"),
+                None => declined += 1,
+            }
+        }
+        // It answers nearly everywhere away from the boundaries (half the
+        // cases are near one, a fifth of those within its margin).
+        assert!(declined * 5 < n, "declined {declined} of {n}");
+        // A goal that truncates to the robot's position, or within a hair of it.
+        for (i, off) in [0.0, 1e-9, -1e-9, 1e-6, 3e-4].into_iter().enumerate() {
+            let p = (100.0 + off, 50.0 - off * i as f64);
+            for h in [0.0, 0.7, -2.0, 3.0] {
+                let g = (100.5, 50.9);
+                let want = original_pie_slice(g, p, math::sin_cos(original_pie_angle(h)));
+                if let Some(got) = original_pie_slice_turned(g, p, h, math::sin_cos(h)) {
+                    assert_eq!(got, want, "g={g:?} p={p:?} h={h}");
+                }
+            }
+        }
+        // Outside its reach it declines.
+        let far = (1e4, 10.0);
+        assert_eq!(
+            original_pie_slice_turned(far, (0.0, 0.0), 0.5, math::sin_cos(0.5)),
+            None
+        );
     }
 
     #[test]

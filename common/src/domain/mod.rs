@@ -41,8 +41,8 @@ pub fn range_input<N: Scalar>(d: f64, radius: f64, scale: f64) -> N {
 /// Most rangefinders of any robot (the patrol robot's six, `docs/spec/domains.md` section 2).
 pub const MAX_RANGEFINDERS: usize = 6;
 const _: () = assert!(
-    MAX_RANGEFINDERS + 2 <= lanes::SINCOS_BATCH,
-    "one lane batch holds the move's angle, a ray fan and the auxiliary angle"
+    MAX_RANGEFINDERS < lanes::SINCOS_BATCH,
+    "one lane batch holds the move's angle and a ray fan"
 );
 
 /// The last sines and cosines a body computed, by the heading's bits: the
@@ -61,10 +61,9 @@ struct TrigMemo {
     /// The robot's ray angles and range, once sensing has given them (so a
     /// move can compute the next step's rays in the same lanes as its own).
     fan: Option<([f64; MAX_RANGEFINDERS], usize, f64)>,
-    /// The auxiliary angle of a heading (`original`'s pie slice rotates by
-    /// `f32(-h)`), once sensing has asked for its sine and cosine, so a move
-    /// computes the next step's in the same lanes as well.
-    aux: Option<fn(f64) -> f64>,
+    /// The fan's ray at angle +0, if any (the maze robot's middle ray): its
+    /// angle from an unwrapped heading is the move's own.
+    straight: Option<usize>,
     /// Heading bits of `aux_sc`, when valid.
     aux_key: Option<u64>,
     /// (sin, cos) of `aux(h)`.
@@ -148,7 +147,7 @@ impl Body {
                 ray_key: None,
                 rays: RayFan::new(&[]),
                 fan: None,
-                aux: None,
+                straight: None,
                 aux_key: None,
                 aux_sc: (0.0, 0.0),
             },
@@ -173,6 +172,7 @@ impl Body {
                 let mut fan = [0.0; MAX_RANGEFINDERS];
                 fan[..angles.len()].copy_from_slice(angles);
                 self.memo.fan = Some((fan, angles.len(), range));
+                self.memo.straight = angles.iter().position(|a| a.to_bits() == 0);
             }
             // All the rays' angles in SIMD lanes (same bits as one call each);
             // the unused lanes repeat the first angle.
@@ -188,15 +188,21 @@ impl Body {
         &self.memo.rays
     }
 
+    /// `(sin h, cos h)` of the current heading h, when the last move left
+    /// them (its heading needed no wrap): the bits of `math::sin_cos(h)`.
+    #[inline]
+    pub fn heading_sin_cos(&self) -> Option<(f64, f64)> {
+        let (cos, sin) = self.memo.move_cs;
+        (self.memo.move_key == Some(self.h.to_bits())).then_some((sin, cos))
+    }
+
     /// `(sin, cos)` of `aux(h)` for the current heading h, the bits of
     /// `math::sin_cos(aux(h))`; `aux` must be the same function on every
-    /// call for one body (a profile's constant). From the first call on,
-    /// each move computes the next step's value in its own lanes.
+    /// call for one body (a profile's constant).
     #[inline]
     pub fn aux_sin_cos(&mut self, aux: fn(f64) -> f64) -> (f64, f64) {
         let key = self.h.to_bits();
         if self.memo.aux_key != Some(key) {
-            self.memo.aux = Some(aux);
             let x = [aux(self.h); lanes::SINCOS_BATCH];
             let mut sc = [(0.0, 0.0); 1];
             lanes::sin_cos_detected(&x, 1, &mut sc);
@@ -207,45 +213,47 @@ impl Body {
     }
 
     /// The move's (cos h, sin h) for the current heading; when the robot's
-    /// ray fan (and auxiliary angle) is known, the next step's rays and
-    /// auxiliary angle (from the wrapped heading) are computed in the same
-    /// lanes, so sensing finds them in the memo.
+    /// ray fan is known, the next step's rays (from the wrapped heading) are
+    /// computed in the same lanes, so sensing finds them in the memo.
     #[inline]
     fn move_cos_sin(&mut self) -> (f64, f64) {
         let key = self.h.to_bits();
         if self.memo.move_key != Some(key) {
             let mut x = [self.h; lanes::SINCOS_BATCH];
-            let mut n = 1;
+            let mut n = 0;
             let next = wrap(self.h);
             let fan = self
                 .memo
                 .fan
                 .filter(|_| self.memo.ray_key != Some(next.to_bits()));
             if let Some((angles, k, _)) = fan {
-                for (x, &a) in x[1..].iter_mut().zip(&angles[..k]) {
+                for (x, &a) in x.iter_mut().zip(&angles[..k]) {
                     *x = next + a;
                 }
-                n += k;
+                n = k;
             }
-            let aux = self
+            // The move's angle is the next step's straight ray's when the
+            // heading needs no wrap (the maze robot's middle ray, at +0):
+            // the same argument, so the same bits, in one lane fewer.
+            let m = match self
                 .memo
-                .aux
-                .filter(|_| self.memo.aux_key != Some(next.to_bits()));
-            if let Some(aux) = aux {
-                x[n] = aux(next);
-                n += 1;
-            }
+                .straight
+                .filter(|&i| i < n && x[i].to_bits() == key)
+            {
+                Some(i) => i,
+                None => {
+                    x[n] = self.h;
+                    n += 1;
+                    n - 1
+                }
+            };
             let mut sc = [(0.0, 0.0); lanes::SINCOS_BATCH];
             lanes::sin_cos_detected(&x, n, &mut sc);
-            let (sin, cos) = sc[0];
+            let (sin, cos) = sc[m];
             self.memo.move_cs = (cos, sin);
             self.memo.move_key = Some(key);
             if let Some((_, k, range)) = fan {
-                self.memo.set_rays(&sc[1..=k], range, next.to_bits());
-            }
-            if aux.is_some() {
-                self.memo.aux_sc = sc[n - 1];
-                self.memo.aux_key = Some(next.to_bits());
+                self.memo.set_rays(&sc[..k], range, next.to_bits());
             }
         }
         self.memo.move_cs

@@ -44,7 +44,7 @@ use std::sync::atomic::{AtomicU8, Ordering};
 
 use super::simd::Simd;
 #[cfg(target_arch = "x86_64")]
-use super::simd::{Avx2, Avx512};
+use super::simd::{Avx2, Avx512, One};
 use super::tables;
 
 /// Adds 1.5 * 2^52: rounds a double of magnitude below 2^51 to an integer
@@ -580,7 +580,15 @@ unsafe fn sin_cos_avx512(x: &[f64; 8], n: usize, out: &mut [(f64, f64)]) {
 #[target_feature(enable = "avx2,fma")]
 unsafe fn sin_cos_avx2(x: &[f64; 8], n: usize, out: &mut [(f64, f64)]) {
     for half in 0..n.div_ceil(4) {
-        sin_cos_v::<Avx2>(&x[4 * half..], 4.min(n - 4 * half), &mut out[4 * half..]);
+        let m = 4.min(n - 4 * half);
+        if m == 1 {
+            // A lone lane (the maze robot's fifth): the kernel's scalar
+            // instance, the same operations and so the same bits
+            // (`docs/performance.md` section 6, fifth round).
+            sin_cos_v::<One>(&x[4 * half..], 1, &mut out[4 * half..]);
+        } else {
+            sin_cos_v::<Avx2>(&x[4 * half..], m, &mut out[4 * half..]);
+        }
     }
 }
 

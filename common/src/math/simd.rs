@@ -79,6 +79,148 @@ pub(crate) trait Simd: Copy {
 }
 
 /// Four f64 lanes, AVX2 and FMA.
+/// One lane in a plain f64: the kernels' scalar instance, for a lone value
+/// left after the full vectors (a vector kernel costs the same instructions
+/// for one lane as for four, but the lone lane needs no table gathers,
+/// broadcasts or lane extractions). Its `fma` is `f64::mul_add`, so, like
+/// the vector types, it belongs inside a `#[target_feature(enable = "fma")]`
+/// function, where that is one instruction.
+#[derive(Clone, Copy)]
+pub(crate) struct One(f64);
+
+impl Simd for One {
+    const W: usize = 1;
+    type M = bool;
+    type I = i64;
+    #[inline(always)]
+    fn splat(v: f64) -> Self {
+        One(v)
+    }
+    #[inline(always)]
+    fn load(p: &[f64]) -> Self {
+        One(p[0])
+    }
+    #[inline(always)]
+    fn store(self, p: &mut [f64]) {
+        p[0] = self.0;
+    }
+    #[inline(always)]
+    fn load_f32(p: &[f32]) -> Self {
+        One(p[0] as f64)
+    }
+    #[inline(always)]
+    fn store_f32(self, p: &mut [f32]) {
+        p[0] = self.0 as f32;
+    }
+    #[inline(always)]
+    fn round_f32(self) -> Self {
+        One(self.0 as f32 as f64)
+    }
+    #[inline(always)]
+    fn add(self, o: Self) -> Self {
+        One(self.0 + o.0)
+    }
+    #[inline(always)]
+    fn sub(self, o: Self) -> Self {
+        One(self.0 - o.0)
+    }
+    #[inline(always)]
+    fn mul(self, o: Self) -> Self {
+        One(self.0 * o.0)
+    }
+    #[inline(always)]
+    fn div(self, o: Self) -> Self {
+        One(self.0 / o.0)
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        One(self.0.sqrt())
+    }
+    #[inline(always)]
+    fn abs(self) -> Self {
+        One(self.0.abs())
+    }
+    #[inline(always)]
+    fn fma(self, b: Self, c: Self) -> Self {
+        One(self.0.mul_add(b.0, c.0))
+    }
+    #[inline(always)]
+    fn min(self, o: Self) -> Self {
+        // MINPD's rule: the second operand unless the first is less (so
+        // also when either is NaN).
+        One(if self.0 < o.0 { self.0 } else { o.0 })
+    }
+    #[inline(always)]
+    fn max(self, o: Self) -> Self {
+        One(if self.0 > o.0 { self.0 } else { o.0 })
+    }
+    #[inline(always)]
+    fn gt(self, o: Self) -> bool {
+        self.0 > o.0
+    }
+    #[inline(always)]
+    fn lt(self, o: Self) -> bool {
+        self.0 < o.0
+    }
+    #[inline(always)]
+    fn eq(self, o: Self) -> bool {
+        self.0 == o.0
+    }
+    #[inline(always)]
+    fn abs_le(self, o: Self) -> bool {
+        self.0.abs() <= o.0
+    }
+    #[inline(always)]
+    fn and(a: bool, b: bool) -> bool {
+        a & b
+    }
+    #[inline(always)]
+    fn or(a: bool, b: bool) -> bool {
+        a | b
+    }
+    #[inline(always)]
+    fn select(m: bool, a: Self, b: Self) -> Self {
+        if m { a } else { b }
+    }
+    #[inline(always)]
+    fn mask_bits(m: bool) -> u32 {
+        u32::from(m)
+    }
+    #[inline(always)]
+    fn bits(self) -> i64 {
+        self.0.to_bits() as i64
+    }
+    #[inline(always)]
+    fn from_bits(i: i64) -> Self {
+        One(f64::from_bits(i as u64))
+    }
+    #[inline(always)]
+    fn isplat(v: i64) -> i64 {
+        v
+    }
+    #[inline(always)]
+    fn iadd(a: i64, b: i64) -> i64 {
+        a.wrapping_add(b)
+    }
+    #[inline(always)]
+    fn isub(a: i64, b: i64) -> i64 {
+        a.wrapping_sub(b)
+    }
+    #[inline(always)]
+    fn iand(a: i64, b: i64) -> i64 {
+        a & b
+    }
+    #[inline(always)]
+    fn ishl(a: i64, n: u32) -> i64 {
+        a.wrapping_shl(n)
+    }
+    #[inline(always)]
+    fn gather(table: &[f64], idx: i64) -> Self {
+        // The kernels mask every index below the table's length.
+        One(table[idx as usize])
+    }
+}
+
 #[cfg(target_arch = "x86_64")]
 #[derive(Clone, Copy)]
 pub(crate) struct Avx2(__m256d);

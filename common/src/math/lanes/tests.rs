@@ -220,7 +220,14 @@ fn assert_exp_f32(path: Path, xs: &[f32]) {
 }
 
 fn assert_sin_cos(path: Path, xs: &[f64]) {
-    for chunk in xs.chunks(SINCOS_BATCH) {
+    // Every lane count from 1 to 8 in turn: a count of 1 or 5 leaves a lone
+    // lane, which the AVX2 path computes with the kernel's scalar instance.
+    let mut rest = xs;
+    let mut size = 0;
+    while !rest.is_empty() {
+        size = size % SINCOS_BATCH + 1;
+        let (chunk, tail) = rest.split_at(size.min(rest.len()));
+        rest = tail;
         let mut x = [chunk[0]; SINCOS_BATCH];
         x[..chunk.len()].copy_from_slice(chunk);
         let mut got = [(0.0, 0.0); SINCOS_BATCH];
