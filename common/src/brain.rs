@@ -139,6 +139,34 @@ impl<N: Scalar> BrainBuilder<N> {
         b.offsets.push(b.src.len() as u32);
     }
 
+    /// [`BrainBuilder::target`] from a slice: the order and range checked
+    /// once, the link lists extended in one step each (the decoder's path:
+    /// the per-link pushes were a tenth of decoding).
+    ///
+    /// # Panics
+    /// As [`BrainBuilder::target`].
+    pub fn target_slice(&mut self, bias: N, links: &[(usize, N)]) {
+        let b = &mut self.brain;
+        let t = b.offsets.len() - 1;
+        assert!(t < b.n_targets, "more targets than the substrate has");
+        let sources = b.n_in + b.n_hidden;
+        assert!(
+            links.windows(2).all(|p| p[0].0 < p[1].0),
+            "links must come in summation order"
+        );
+        assert!(
+            links.last().is_none_or(|&(s, _)| s < sources),
+            "link source out of range"
+        );
+        b.bias[t] = bias;
+        b.src.extend(links.iter().map(|&(s, _)| s as u16));
+        b.w.extend(links.iter().map(|&(_, w)| w));
+        for &(s, w) in links {
+            b.dense[s][t] = w;
+        }
+        b.offsets.push(b.src.len() as u32);
+    }
+
     /// The finished brain.
     pub fn finish(self) -> Brain<N> {
         assert_eq!(
@@ -466,7 +494,12 @@ mod tests {
                     }
                 }
                 let bias = N::from_f64((rng.uniform() * 2.0 - 1.0) * 3.0);
-                b.target(bias, links.iter().copied());
+                // Both builders' paths, half the cases each.
+                if case % 2 == 0 {
+                    b.target(bias, links.iter().copied());
+                } else {
+                    b.target_slice(bias, &links);
+                }
                 targets.push((bias, links));
             }
             let mut dense = b.finish();
@@ -530,6 +563,37 @@ mod tests {
                     );
                 }
             }
+        }
+    }
+
+    #[test]
+    fn both_builders_keep_the_same_links_and_refuse_the_same_input() {
+        let links = [(0, 0.5f64), (2, -1.0), (4, 2.0)];
+        let (mut a, mut b) = (
+            BrainBuilder::<f64>::new(3, 2, false),
+            BrainBuilder::<f64>::new(3, 2, false),
+        );
+        for t in 0..5 {
+            a.target(0.1 * t as f64, links[..t.min(3)].iter().copied());
+            b.target_slice(0.1 * t as f64, &links[..t.min(3)]);
+        }
+        let (a, b) = (a.finish(), b.finish());
+        assert_eq!(a.links(), b.links());
+        for t in 0..5 {
+            assert_eq!(a.target_links(t), b.target_links(t));
+        }
+        for bad in [
+            &[(1, 1.0), (0, 1.0)][..],
+            &[(0, 1.0), (0, 2.0)],
+            &[(5, 1.0)],
+        ] {
+            let slice = std::panic::catch_unwind(|| {
+                BrainBuilder::<f64>::new(3, 2, false).target_slice(0.0, bad)
+            });
+            let iter = std::panic::catch_unwind(|| {
+                BrainBuilder::<f64>::new(3, 2, false).target(0.0, bad.iter().copied())
+            });
+            assert!(slice.is_err() && iter.is_err(), "{bad:?}");
         }
     }
 
