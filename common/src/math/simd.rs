@@ -1,4 +1,4 @@
-//! The few vector operations the lane kernels use, for AVX2+FMA (4 lanes) and AVX-512 (8 lanes).
+//! The few vector operations the lane kernels use, for AVX2+FMA (4 lanes), AVX-512 (8 lanes) and one plain f64 lane.
 //!
 //! The kernels in `super::lanes` are written once, generic over [`Simd`];
 //! each implementation maps an operation to one or two `std::arch`
@@ -85,9 +85,11 @@ pub(crate) trait Simd: Copy {
 /// broadcasts or lane extractions). Its `fma` is `f64::mul_add`, so, like
 /// the vector types, it belongs inside a `#[target_feature(enable = "fma")]`
 /// function, where that is one instruction.
+#[cfg(target_arch = "x86_64")]
 #[derive(Clone, Copy)]
 pub(crate) struct One(f64);
 
+#[cfg(target_arch = "x86_64")]
 impl Simd for One {
     const W: usize = 1;
     type M = bool;
