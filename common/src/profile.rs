@@ -485,13 +485,7 @@ pub fn original_pie_slice_turned(g: Point, p: Point, h: f64, (s, c): (f64, f64))
     {
         return None;
     }
-    let (sa, ca) = (-s, c);
-    let ox = math::trunc(g.0) - p.0;
-    let oy = math::trunc(g.1) - p.1;
-    let x = ca * ox - sa * oy;
-    let y = sa * ox + ca * oy;
-    let x = ((x + p.0) - (p.0 as f32) as f64) as f32;
-    let y = ((y + p.1) - (p.1 as f32) as f64) as f32;
+    let (x, y) = original_rotated_goal(g, p, (-s, c));
     let (ax, ay) = (x.abs(), y.abs());
     let keep = 1.0 - ORIGINAL_PIE_TURNED_MARGIN;
     if ax >= ORIGINAL_PIE_TURNED_MIN && ay <= ax * keep {
@@ -503,16 +497,24 @@ pub fn original_pie_slice_turned(g: Point, p: Point, h: f64, (s, c): (f64, f64))
     }
 }
 
-/// `original`'s pie slice of goal g from p, given `(sin a, cos a)` of the
-/// rotation [`original_pie_angle`] of the heading.
+/// `original`'s goal g seen from p, rotated by the angle whose
+/// `(sin, cos)` is given, as the f32 coordinates its pie slice reads.
 #[inline(always)]
-fn original_pie_slice(g: Point, p: Point, (sa, ca): (f64, f64)) -> usize {
+fn original_rotated_goal(g: Point, p: Point, (sa, ca): (f64, f64)) -> (f32, f32) {
     let ox = math::trunc(g.0) - p.0;
     let oy = math::trunc(g.1) - p.1;
     let x = ca * ox - sa * oy;
     let y = sa * ox + ca * oy;
     let x = ((x + p.0) - (p.0 as f32) as f64) as f32;
     let y = ((y + p.1) - (p.1 as f32) as f64) as f32;
+    (x, y)
+}
+
+/// `original`'s pie slice of goal g from p, given `(sin a, cos a)` of the
+/// rotation [`original_pie_angle`] of the heading.
+#[inline(always)]
+fn original_pie_slice(g: Point, p: Point, sc: (f64, f64)) -> usize {
+    let (x, y) = original_rotated_goal(g, p, sc);
     let ang: f32 = if x == 0.0 {
         if y > 0.0 { 90.0 } else { 270.0 }
     } else {
