@@ -118,34 +118,13 @@ impl<N: Scalar> BrainBuilder<N> {
     }
 
     /// Adds the next target with its bias and links `(source, weight)` in
-    /// ascending source order; sources index `[inputs | hidden]`.
+    /// ascending source order; sources index `[inputs | hidden]`. The order
+    /// and range are checked once and the link lists extended in one step
+    /// each (per-link pushes were a tenth of decoding).
     ///
     /// # Panics
     /// On a source out of range or out of order, or past the last target.
-    pub fn target(&mut self, bias: N, links: impl IntoIterator<Item = (usize, N)>) {
-        let b = &mut self.brain;
-        let t = b.offsets.len() - 1;
-        assert!(t < b.n_targets, "more targets than the substrate has");
-        b.bias[t] = bias;
-        let mut last = None;
-        for (s, w) in links {
-            assert!(s < b.n_in + b.n_hidden, "link source out of range");
-            assert!(last < Some(s), "links must come in summation order");
-            last = Some(s);
-            b.src.push(s as u16);
-            b.w.push(w);
-            b.dense[s][t] = w;
-        }
-        b.offsets.push(b.src.len() as u32);
-    }
-
-    /// [`BrainBuilder::target`] from a slice: the order and range checked
-    /// once, the link lists extended in one step each (the decoder's path:
-    /// the per-link pushes were a tenth of decoding).
-    ///
-    /// # Panics
-    /// As [`BrainBuilder::target`].
-    pub fn target_slice(&mut self, bias: N, links: &[(usize, N)]) {
+    pub fn target(&mut self, bias: N, links: &[(usize, N)]) {
         let b = &mut self.brain;
         let t = b.offsets.len() - 1;
         assert!(t < b.n_targets, "more targets than the substrate has");
@@ -415,10 +394,10 @@ mod tests {
     fn two_synchronous_passes_by_hand() {
         // 1 input, 1 hidden with a self-link, outputs fed by the hidden neuron.
         let mut b = BrainBuilder::<f64>::new(1, 1, false);
-        b.target(0.1, [(0, 2.0), (1, -1.0)]);
-        b.target(0.0, [(1, 1.5)]);
-        b.target(-0.2, []);
-        b.target(0.3, [(1, -0.5)]);
+        b.target(0.1, &[(0, 2.0), (1, -1.0)]);
+        b.target(0.0, &[(1, 1.5)]);
+        b.target(-0.2, &[]);
+        b.target(0.3, &[(1, -0.5)]);
         let mut brain = b.finish();
         brain.activate(&[0.5]);
         // Pass 1 from h = 0; pass 2 from pass 1's h.
@@ -494,12 +473,7 @@ mod tests {
                     }
                 }
                 let bias = N::from_f64((rng.uniform() * 2.0 - 1.0) * 3.0);
-                // Both builders' paths, half the cases each.
-                if case % 2 == 0 {
-                    b.target(bias, links.iter().copied());
-                } else {
-                    b.target_slice(bias, &links);
-                }
+                b.target(bias, &links);
                 targets.push((bias, links));
             }
             let mut dense = b.finish();
@@ -567,33 +541,28 @@ mod tests {
     }
 
     #[test]
-    fn both_builders_keep_the_same_links_and_refuse_the_same_input() {
+    fn the_builder_keeps_the_links_and_refuses_bad_ones() {
         let links = [(0, 0.5f64), (2, -1.0), (4, 2.0)];
-        let (mut a, mut b) = (
-            BrainBuilder::<f64>::new(3, 2, false),
-            BrainBuilder::<f64>::new(3, 2, false),
-        );
+        let mut b = BrainBuilder::<f64>::new(3, 2, false);
         for t in 0..5 {
-            a.target(0.1 * t as f64, links[..t.min(3)].iter().copied());
-            b.target_slice(0.1 * t as f64, &links[..t.min(3)]);
+            b.target(0.1 * t as f64, &links[..t.min(3)]);
         }
-        let (a, b) = (a.finish(), b.finish());
-        assert_eq!(a.links(), b.links());
+        let b = b.finish();
+        assert_eq!(b.links(), 9);
         for t in 0..5 {
-            assert_eq!(a.target_links(t), b.target_links(t));
+            assert_eq!(
+                b.target_links(t),
+                (links[..t.min(3)].to_vec(), 0.1 * t as f64)
+            );
         }
         for bad in [
             &[(1, 1.0), (0, 1.0)][..],
             &[(0, 1.0), (0, 2.0)],
             &[(5, 1.0)],
         ] {
-            let slice = std::panic::catch_unwind(|| {
-                BrainBuilder::<f64>::new(3, 2, false).target_slice(0.0, bad)
-            });
-            let iter = std::panic::catch_unwind(|| {
-                BrainBuilder::<f64>::new(3, 2, false).target(0.0, bad.iter().copied())
-            });
-            assert!(slice.is_err() && iter.is_err(), "{bad:?}");
+            let built =
+                std::panic::catch_unwind(|| BrainBuilder::<f64>::new(3, 2, false).target(0.0, bad));
+            assert!(built.is_err(), "{bad:?}");
         }
     }
 

@@ -347,7 +347,7 @@ impl<N: Scalar> Decoder<N> {
                 if self.layout.normalise {
                     normalise(&mut links);
                 }
-                builder.target_slice(bias, &links);
+                builder.target(bias, &links);
             }
             brains.push(builder.finish());
         }
