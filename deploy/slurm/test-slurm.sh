@@ -106,7 +106,7 @@ files+=($(ls "$plugins"/*.so | grep -v '/mpi_pmix'))
 for f in "${files[@]}" "$BIN"/master "$BIN"/worker; do
     # The project's binaries live on the shared directory; only their
     # libraries go into the image.
-    case "$f" in target/*) ;; *) cp --parents -L "$f" "$root/" ;; esac   # links (Debian alternatives) become files
+    case "$f" in "$BIN"/*) ;; *) cp --parents -L "$f" "$root/" ;; esac   # links (Debian alternatives) become files
     # Each file's libraries; plugins whose libraries are absent are never loaded.
     for lib in $(ldd "$f" 2>/dev/null | awk '/=> \// {print $3} /^[ \t]*\/lib/ {print $1}'); do
         [ -e "$root$lib" ] || cp --parents -L "$lib" "$root/"
