@@ -23,7 +23,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .compile_fds(fds)?;
     // The master's side of Work, generated again over proto::encoded's
     // messages: the same service, route and bytes on the wire, but Assign
-    // carries genomes the master encoded once (see src/encoded.rs). The
+    // carries genomes the master encoded once and a Result is read without
+    // prost's nested vectors (see src/encoded.rs). The
     // client over them reads a genome as its bytes, uncopied (`master
     // bench-master`'s instant-answer client, which only hashes them).
     let encoded = out.join("encoded");
@@ -31,9 +32,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let session = tonic_build::manual::Method::builder()
         .name("session")
         .route_name("Session")
-        .input_type("crate::v1::WorkerMessage")
+        .input_type("crate::encoded::WorkerMessage")
         .output_type("crate::encoded::MasterMessage")
-        .codec_path("tonic_prost::ProstCodec")
+        .codec_path("crate::encoded::SliceCodec")
         .client_streaming()
         .server_streaming()
         .build();

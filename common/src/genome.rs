@@ -9,7 +9,7 @@
 
 // FxHash: these maps key small integers of a bounded genome (GenomeLimits),
 // and nothing iterates them, so a fast fixed hash is safe and changes no result.
-use rustc_hash::{FxHashMap as HashMap, FxHashSet as HashSet};
+use rustc_hash::FxHashMap as HashMap;
 use std::fmt;
 
 use serde::{Deserialize, Serialize};
@@ -73,6 +73,9 @@ pub enum InputName {
 }
 
 impl InputName {
+    /// How many input names there are (`S` is the last).
+    pub const COUNT: usize = InputName::S as usize + 1;
+
     /// The expected inputs for a domain and method (`docs/spec/evolution.md` section 1).
     pub fn expected(domain: Domain, method: Method) -> Vec<InputName> {
         let mut v = vec![InputName::X1, InputName::Y1, InputName::X2, InputName::Y2];
@@ -346,6 +349,111 @@ struct GenomeJson {
     links: Vec<LinkJson>,
 }
 
+/// Finds neurons by id for the link checks: a 256-slot table of positions
+/// by the id's low byte, so most lookups are one load and a compare; an id
+/// whose slot holds another neuron (or none) is looked up by binary search
+/// as [`Genome::neuron`] does, so every answer is the binary search's.
+struct NeuronLookup {
+    /// Position + 1 of a neuron whose id has this low byte (0: none).
+    slots: [u8; 256],
+}
+
+impl NeuronLookup {
+    fn new(neurons: &[Neuron]) -> NeuronLookup {
+        let mut slots = [0u8; 256];
+        // Positions from 255 on are left to the binary search.
+        for (k, n) in neurons.iter().enumerate().take(255) {
+            slots[(n.id & 0xff) as usize] = k as u8 + 1;
+        }
+        NeuronLookup { slots }
+    }
+
+    /// The neuron with `id` in `neurons` (sorted by id, the list this was
+    /// built from).
+    #[inline]
+    fn get<'a>(&self, neurons: &'a [Neuron], id: u32) -> Option<&'a Neuron> {
+        let k = self.slots[(id & 0xff) as usize] as usize;
+        match neurons.get(k.wrapping_sub(1)) {
+            Some(n) if n.id == id => Some(n),
+            _ => neurons
+                .binary_search_by_key(&id, |n| n.id)
+                .ok()
+                .map(|k| &neurons[k]),
+        }
+    }
+}
+
+/// A set of link (source, target) pairs for a growing list of up to
+/// [`PairFilter::MAX_LINKS`] links, without a hash table: a 2,048-bit
+/// filter on the stack, and a scan of the list only when a pair's bit is
+/// already set (a repeat, or about one pair in 16 by chance at the limit).
+/// Its answers are a hash set's; reproduction asks for every gene of every
+/// child, where building a hash table per genome was the larger cost.
+#[derive(Default)]
+pub struct PairFilter {
+    bits: [u64; 32],
+}
+
+impl PairFilter {
+    /// The longest list the filter is meant for; longer ones want a table.
+    pub const MAX_LINKS: usize = 128;
+
+    #[inline]
+    fn bit(source: u32, target: u32) -> (usize, u64) {
+        let pair = (u64::from(source) << 32) | u64::from(target);
+        let b = (pair.wrapping_mul(0x9e37_79b9_7f4a_7c15) >> 53) as usize;
+        (b / 64, 1u64 << (b % 64))
+    }
+
+    /// The position in `links` of the first link from `source` to
+    /// `target`, where `links` holds exactly the pairs inserted so far.
+    #[inline]
+    pub fn find(&self, links: &[Link], source: u32, target: u32) -> Option<usize> {
+        let (word, mask) = Self::bit(source, target);
+        if self.bits[word] & mask == 0 {
+            return None;
+        }
+        links
+            .iter()
+            .position(|l| l.source == source && l.target == target)
+    }
+
+    /// Adds a pair.
+    #[inline]
+    pub fn insert(&mut self, source: u32, target: u32) {
+        let (word, mask) = Self::bit(source, target);
+        self.bits[word] |= mask;
+    }
+}
+
+/// The first link, in list order, whose (source, target) pair an earlier
+/// link has: its position and the earliest such link's innovation. Without
+/// a hash table, as this check runs for every genome reproduction makes:
+/// a [`PairFilter`] for short lists, a sort for long ones (both find the
+/// link a hash table finds, `tests/genome.rs`).
+fn first_repeated_pair(links: &[Link]) -> Option<(usize, u64)> {
+    if links.len() <= PairFilter::MAX_LINKS {
+        let mut seen = PairFilter::default();
+        for (k, l) in links.iter().enumerate() {
+            if let Some(first) = seen.find(&links[..k], l.source, l.target) {
+                return Some((k, links[first].innovation));
+            }
+            seen.insert(l.source, l.target);
+        }
+        return None;
+    }
+    // Sorted by (pair, position): in each run of one pair, the second entry
+    // is the pair's first repeat and the first entry its first occurrence.
+    let key = |l: &Link| (u64::from(l.source) << 32) | u64::from(l.target);
+    let mut order: Vec<(u64, usize)> = links.iter().map(key).zip(0..).collect();
+    order.sort_unstable();
+    order
+        .chunk_by(|a, b| a.0 == b.0)
+        .filter(|run| run.len() > 1)
+        .map(|run| (run[1].1, links[run[0].1].innovation))
+        .min()
+}
+
 impl Genome {
     /// Builds a genome from parts, checking everything [`Genome::from_json`] checks
     /// except the JSON labels. K is 3 when `preference` is set.
@@ -355,7 +463,11 @@ impl Genome {
         preference: bool,
         limits: &GenomeLimits,
     ) -> Result<Genome, GenomeError> {
-        neurons.sort_by_key(|n| n.id);
+        // Stable, so equal ids keep their order; reproduction's drafts come
+        // sorted, and the check spares the sort's scratch allocation.
+        if !neurons.is_sorted_by_key(|n| n.id) {
+            neurons.sort_by_key(|n| n.id);
+        }
         let g = Genome {
             neurons,
             links,
@@ -476,10 +588,10 @@ impl Genome {
         if biases != 1 {
             return Err(GenomeError::BiasCount { count: biases });
         }
-        let mut names = HashSet::default();
+        let mut names = [false; InputName::COUNT];
         for n in self.neurons.iter().filter(|n| n.kind == NeuronKind::Input) {
             if let Some(name) = n.input
-                && !names.insert(name)
+                && std::mem::replace(&mut names[name as usize], true)
             {
                 return Err(GenomeError::BadNeuron {
                     id: n.id,
@@ -487,10 +599,12 @@ impl Genome {
                 });
             }
         }
-        let mut pairs: HashMap<(u32, u32), u64> =
-            HashMap::with_capacity_and_hasher(self.links.len(), Default::default());
+        // The first link whose (source, target) an earlier link has; its
+        // error comes after the link's other checks, as they are in order.
+        let repeated = first_repeated_pair(&self.links);
+        let lookup = NeuronLookup::new(&self.neurons);
         let mut previous: Option<u64> = None;
-        for l in &self.links {
+        for (k, l) in self.links.iter().enumerate() {
             if let Some(p) = previous {
                 if l.innovation == p {
                     return Err(GenomeError::DuplicateInnovation {
@@ -505,14 +619,14 @@ impl Genome {
                 }
             }
             previous = Some(l.innovation);
-            if self.neuron(l.source).is_none() {
+            if lookup.get(&self.neurons, l.source).is_none() {
                 return Err(GenomeError::UnknownNeuron {
                     innovation: l.innovation,
                     end: "source",
                     id: l.source,
                 });
             }
-            match self.neuron(l.target).map(|n| n.kind) {
+            match lookup.get(&self.neurons, l.target).map(|n| n.kind) {
                 None => {
                     return Err(GenomeError::UnknownNeuron {
                         innovation: l.innovation,
@@ -542,18 +656,15 @@ impl Genome {
                     weight: l.weight,
                 });
             }
-            match pairs.entry((l.source, l.target)) {
-                std::collections::hash_map::Entry::Occupied(first) => {
-                    return Err(GenomeError::DuplicateLink {
-                        innovation: l.innovation,
-                        first: *first.get(),
-                        from: l.source,
-                        to: l.target,
-                    });
-                }
-                std::collections::hash_map::Entry::Vacant(slot) => {
-                    slot.insert(l.innovation);
-                }
+            if let Some((at, first)) = repeated
+                && at == k
+            {
+                return Err(GenomeError::DuplicateLink {
+                    innovation: l.innovation,
+                    first,
+                    from: l.source,
+                    to: l.target,
+                });
             }
         }
         Ok(())

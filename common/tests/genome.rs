@@ -271,3 +271,131 @@ fn garbage_never_panics() {
     v["extra"] = json!(1);
     assert!(err(&v).contains("unknown field"), "{}", err(&v));
 }
+
+#[test]
+fn a_repeated_link_is_found_at_the_same_link_as_a_hash_table_finds_it() {
+    // Validation finds repeated (source, target) pairs pairwise in short
+    // link lists and by sorting in long ones; either way the error must
+    // name the link a scan with a hash table names (the first repeat in
+    // list order, and the pair's first link), after the link's other checks.
+    use common::genome::{Link, NeuronKind};
+    use std::collections::HashMap;
+    let g = sample_genome(Domain::TeamPatrol, Method::ThreeModules, 7, 30);
+    let ids: Vec<u32> = g.neurons().iter().map(|n| n.id).collect();
+    let targets: Vec<u32> = g
+        .neurons()
+        .iter()
+        .filter(|n| matches!(n.kind, NeuronKind::Output | NeuronKind::Hidden))
+        .map(|n| n.id)
+        .collect();
+    let mut state = 0x2545_f491_4f6c_dd1du64;
+    let mut next = move |n: usize| {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state % n as u64) as usize
+    };
+    let (mut found, mut clean, mut weights) = (0, 0, 0);
+    for case in 0..4000 {
+        // Lengths on both sides of the pairwise limit; few distinct ends,
+        // so that pairs repeat by chance as well as by design.
+        let len = 1 + next(if case % 2 == 0 { 48 } else { 160 });
+        let spread = 2 + next(targets.len() - 1);
+        let mut links: Vec<Link> = (0..len)
+            .map(|k| Link {
+                innovation: 1000 + 3 * k as u64,
+                source: ids[next(spread.min(ids.len()))],
+                target: targets[next(spread)],
+                weight: 0.5,
+                enabled: true,
+            })
+            .collect();
+        if next(4) == 0 {
+            links[next(len)].weight = f64::NAN;
+        }
+        let mut seen = HashMap::new();
+        let expected = links.iter().find_map(|l| {
+            if !l.weight.is_finite() {
+                return Some(format!("weight {}", l.innovation));
+            }
+            // The hash table returns the pair's first link's innovation.
+            seen.insert((l.source, l.target), l.innovation)
+                .map(|first| format!("pair {} first {first}", l.innovation))
+        });
+        let got = match Genome::new(g.neurons().to_vec(), links, false, &limits()) {
+            Ok(_) => None,
+            Err(GenomeError::DuplicateLink {
+                innovation, first, ..
+            }) => Some(format!("pair {innovation} first {first}")),
+            Err(GenomeError::NonFiniteWeight { innovation, .. }) => {
+                Some(format!("weight {innovation}"))
+            }
+            Err(e) => panic!("unexpected error {e}"),
+        };
+        assert_eq!(got, expected, "case {case}, {len} links");
+        match got {
+            Some(e) if e.starts_with("pair") => found += 1,
+            Some(_) => weights += 1,
+            None => clean += 1,
+        }
+    }
+    assert!(
+        found > 1000 && clean > 500 && weights > 200,
+        "{found} repeats, {clean} clean, {weights} weights"
+    );
+}
+
+#[test]
+fn link_ends_are_found_among_many_neurons_whose_ids_share_low_bytes() {
+    // The link check finds neurons through a table by the id's low byte,
+    // falling back to a binary search: ids that share a low byte, neurons
+    // past the table's 255 positions, and missing ids that land on another
+    // neuron's slot must all be judged as the binary search judges them.
+    use common::genome::{Activation, Link, Neuron, NeuronKind};
+    let g = sample_genome(Domain::DualTask, Method::OneModule, 3, 0);
+    let output = g
+        .neurons()
+        .iter()
+        .find(|n| n.kind == NeuronKind::Output)
+        .unwrap()
+        .id;
+    let mut neurons = g.neurons().to_vec();
+    let hidden: Vec<u32> = (0..300).map(|k| 10_000 + 256 * k).collect();
+    neurons.extend(hidden.iter().map(|&id| Neuron {
+        id,
+        kind: NeuronKind::Hidden,
+        activation: Some(Activation::Gaussian),
+        input: None,
+    }));
+    let link = |innovation: u64, source: u32, target: u32| Link {
+        innovation,
+        source,
+        target,
+        weight: 0.25,
+        enabled: true,
+    };
+    let mut links: Vec<Link> = hidden
+        .iter()
+        .enumerate()
+        .map(|(k, &id)| link(100_000 + k as u64, id, output))
+        .collect();
+    links.push(link(200_000, output, hidden[299]));
+    let ok = Genome::new(neurons.clone(), links.clone(), false, &limits());
+    assert!(ok.is_ok(), "{:?}", ok.err());
+    // A missing id whose low byte is every hidden neuron's.
+    for (end, l) in [
+        ("source", link(300_000, 10_000 + 256 * 300, output)),
+        ("target", link(300_000, output, 10_000 + 256 * 301)),
+    ] {
+        let mut bad = links.clone();
+        bad.push(l);
+        let e = Genome::new(neurons.clone(), bad, false, &limits()).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            format!(
+                "genome link 300000: {end} {} is not a neuron of this genome",
+                if end == "source" { l.source } else { l.target }
+            )
+        );
+    }
+}

@@ -1,17 +1,24 @@
-//! Decoding of every Work message: arbitrary bytes as a WorkerMessage (what
-//! the master reads) and as a MasterMessage (what a worker reads), and for a
-//! decoded Assign, every genome through the worker's wire-genome check.
-//! Never a panic.
+//! Decoding of every Work message: arbitrary bytes as a WorkerMessage (the
+//! generated type, and proto::encoded's, which is what the master reads:
+//! both must refuse the same inputs and read the others to the same fields)
+//! and as a MasterMessage (what a worker reads), and for a decoded Assign,
+//! every genome through the worker's wire-genome check. Never a panic.
 #![no_main]
 
 use common::genome::GenomeLimits;
-use proto::v1;
+use proto::{encoded, v1};
 use libfuzzer_sys::fuzz_target;
 use prost::Message;
 
 fuzz_target!(|data: &[u8]| {
-    if let Ok(m) = v1::WorkerMessage::decode(data) {
-        let _ = m.encode_to_vec();
+    match (v1::WorkerMessage::decode(data), encoded::WorkerMessage::decode(data)) {
+        (Ok(generated), Ok(masters)) => assert_eq!(
+            v1::WorkerMessage::from(masters).encode_to_vec(),
+            generated.encode_to_vec(),
+            "the master reads these bytes differently"
+        ),
+        (Err(_), Err(_)) => {}
+        (g, m) => panic!("only one decoding refused: {:?} / {:?}", g.err(), m.err()),
     }
     if let Ok(v1::MasterMessage {
         body: Some(v1::master_message::Body::Assign(a)),

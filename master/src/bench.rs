@@ -16,7 +16,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
-use proto::{PROTOCOL_VERSION, v1};
+use proto::{PROTOCOL_VERSION, encoded, v1};
 use tokio_stream::StreamExt;
 use tokio_stream::wrappers::ReceiverStream;
 
@@ -118,13 +118,10 @@ fn fnv(bytes: &[u8]) -> u64 {
 
 /// A synthetic fitness in [1e-7, 1) from the genome's wire bytes, as the
 /// master encoded them (read uncopied: the client costs the machine little).
-fn synthetic(genome: &[u8]) -> v1::Evaluation {
-    v1::Evaluation {
+fn synthetic(genome: &[u8]) -> encoded::Evaluation {
+    encoded::Evaluation {
         fitness: 1e-7 + (fnv(genome) % 1_000_000) as f64 / 1e6,
-        per_env: vec![],
-        brain_steps: vec![],
-        collisions: 0,
-        robot_steps: 0,
+        ..Default::default()
     }
 }
 
@@ -144,7 +141,7 @@ struct Pending {
     lease_id: u64,
     attempt: u32,
     left: std::sync::atomic::AtomicUsize,
-    results: std::sync::Mutex<Vec<Option<v1::GenomeResult>>>,
+    results: std::sync::Mutex<Vec<Option<encoded::GenomeResult>>>,
 }
 
 /// The bench-only client: one Work session that answers each Assign with
@@ -163,9 +160,9 @@ async fn bench_session(
     let mut client = proto::encoded::work_client::WorkClient::connect(addr)
         .await?
         .max_decoding_message_size(64 << 20);
-    let (tx, rx) = tokio::sync::mpsc::channel::<v1::WorkerMessage>(1024);
-    tx.send(v1::WorkerMessage {
-        body: Some(v1::worker_message::Body::Hello(v1::Hello {
+    let (tx, rx) = tokio::sync::mpsc::channel::<encoded::WorkerMessage>(1024);
+    tx.send(encoded::WorkerMessage {
+        body: Some(encoded::WorkerBody::Hello(v1::Hello {
             protocol_version: PROTOCOL_VERSION,
             fingerprint,
             slots,
@@ -202,14 +199,14 @@ async fn bench_session(
                         tally
                             .answered
                             .fetch_add(evaluations.len() as u64, Ordering::Relaxed);
-                        let r = v1::Result {
+                        let r = encoded::WorkerResult {
                             lease_id: lease.lease_id,
                             attempt: lease.attempt,
                             evaluations,
                             busy_micros: (eval.as_micros() as u64).max(1),
                         };
-                        let m = v1::WorkerMessage {
-                            body: Some(v1::worker_message::Body::Result(r)),
+                        let m = encoded::WorkerMessage {
+                            body: Some(encoded::WorkerBody::Result(r)),
                         };
                         if tx.send(m).await.is_err() {
                             return;
@@ -237,12 +234,12 @@ async fn bench_session(
                     .genomes
                     .iter()
                     .enumerate()
-                    .map(|(i, g)| v1::GenomeResult { index: i as u32, evaluation: Some(synthetic(g)) })
+                    .map(|(i, g)| encoded::GenomeResult { index: i as u32, evaluation: Some(synthetic(g)) })
                     .collect();
                 if eval.is_zero() {
                     tally.answered.fetch_add(evaluations.len() as u64, Ordering::Relaxed);
-                    let r = v1::Result { lease_id: a.lease_id, attempt: a.attempt, evaluations, busy_micros: 1 };
-                    if tx.send(v1::WorkerMessage { body: Some(v1::worker_message::Body::Result(r)) }).await.is_err() {
+                    let r = encoded::WorkerResult { lease_id: a.lease_id, attempt: a.attempt, evaluations, busy_micros: 1 };
+                    if tx.send(encoded::WorkerMessage { body: Some(encoded::WorkerBody::Result(r)) }).await.is_err() {
                         break Ok(());
                     }
                     continue;
@@ -260,7 +257,7 @@ async fn bench_session(
             }
             _ = heartbeat.tick() => {
                 let hb = v1::Heartbeat { lease_ids: vec![] };
-                if tx.send(v1::WorkerMessage { body: Some(v1::worker_message::Body::Heartbeat(hb)) }).await.is_err() {
+                if tx.send(encoded::WorkerMessage { body: Some(encoded::WorkerBody::Heartbeat(hb)) }).await.is_err() {
                     break Ok(());
                 }
             }

@@ -716,7 +716,7 @@ impl Scheduler {
     }
 
     /// A worker's Result. Valid results are stored by genome index.
-    pub fn result(&mut self, worker: u64, r: v1::Result, now: Instant) -> ResultOutcome {
+    pub fn result(&mut self, worker: u64, r: encoded::WorkerResult, now: Instant) -> ResultOutcome {
         let live = self
             .leases
             .get(&r.lease_id)
@@ -784,7 +784,7 @@ impl Scheduler {
             .record(now.duration_since(l.issued).as_secs_f64());
         if l.batch.audit.is_some() {
             let e = r.evaluations.into_iter().next().and_then(|g| g.evaluation);
-            let bytes = e.map(|e| e.encode_to_vec()).unwrap_or_default();
+            let bytes = e.map(|e| e.to_v1().encode_to_vec()).unwrap_or_default();
             return self.audit_result(l.run, l.batch.start, tag.to_string(), bytes);
         }
         let slot = self.runs.get_mut(&l.run).expect("lease run");
@@ -798,12 +798,12 @@ impl Scheduler {
                 self.counters.duplicate_evaluations += 1;
             }
             if let Ok(j) = slot.samples.binary_search_by_key(&k, |x| x.index) {
-                slot.samples[j].first = Some((tag.to_string(), e.encode_to_vec()));
+                slot.samples[j].first = Some((tag.to_string(), e.to_v1().encode_to_vec()));
             }
             slot.by[k] = Some(std::sync::Arc::clone(&tag));
             slot.results[k] = Some(EvalResult {
                 fitness: e.fitness,
-                brain_steps: e.brain_steps.into_iter().map(|b| b.steps).collect(),
+                brain_steps: e.brain_steps,
             });
         }
         if slot.received == slot.results.len() {
@@ -1212,7 +1212,7 @@ mod tests {
     }
 
     /// A well-formed answer to an Assign; genome k gets fitness `base + k`.
-    fn answer(a: &encoded::Assign, base: f64) -> v1::Result {
+    fn answer(a: &encoded::Assign, base: f64) -> encoded::WorkerResult {
         v1::Result {
             lease_id: a.lease_id,
             attempt: a.attempt,
@@ -1229,6 +1229,7 @@ mod tests {
                 .collect(),
             busy_micros: 1000,
         }
+        .into()
     }
 
     /// Where an Assign's genomes start in the generation (its first
@@ -1502,7 +1503,7 @@ mod tests {
         }
     }
 
-    fn answer_by_genome(a: &encoded::Assign, liar: bool) -> v1::Result {
+    fn answer_by_genome(a: &encoded::Assign, liar: bool) -> encoded::WorkerResult {
         v1::Result {
             lease_id: a.lease_id,
             attempt: a.attempt,
@@ -1517,6 +1518,7 @@ mod tests {
                 .collect(),
             busy_micros: 1000,
         }
+        .into()
     }
 
     /// A scheduler auditing every genome, with run 1 added.

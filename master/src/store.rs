@@ -831,11 +831,11 @@ impl Store {
     }
 
     fn last_generation(conn: &Connection, run: u64) -> rusqlite::Result<Option<GenerationStats>> {
-        conn.query_row(
-            &format!("{GENERATION_COLUMNS} WHERE run_id = ?1 ORDER BY generation DESC LIMIT 1"),
-            [run as i64],
-            generation_row,
-        )
+        // Cached: a status query asks this once per run (960 for the paper's grid).
+        conn.prepare_cached(&format!(
+            "{GENERATION_COLUMNS} WHERE run_id = ?1 ORDER BY generation DESC LIMIT 1"
+        ))?
+        .query_row([run as i64], generation_row)
         .optional()
     }
 

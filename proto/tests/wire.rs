@@ -1,6 +1,7 @@
 //! The wire contract: the embedded descriptor set holds every service,
 //! method and message of proto/mbhyperneat/v1, and genomes survive the
-//! wire form.
+//! wire form, and the master's own readings and writings of Work messages
+//! are the generated code's.
 
 use std::collections::BTreeSet;
 
@@ -314,5 +315,218 @@ fn the_hand_written_genome_encoder_agrees_with_prost_on_edge_values() {
         assert_eq!(ours.as_ref(), genome_to_wire(&g).encode_to_vec().as_slice());
         // And it reads back as the same wire message.
         assert_eq!(proto::v1::Genome::decode(ours).unwrap(), genome_to_wire(&g));
+    }
+}
+
+/// A small deterministic generator for the cases below (splitmix64).
+struct Mix(u64);
+
+impl Mix {
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^ (z >> 31)
+    }
+
+    fn below(&mut self, n: u64) -> u64 {
+        self.next() % n
+    }
+
+    /// A value that is often 0 (which proto3 leaves out), sometimes huge.
+    fn u64(&mut self) -> u64 {
+        match self.below(4) {
+            0 => 0,
+            1 => self.below(500),
+            2 => self.next(),
+            _ => self.below(1 << 20),
+        }
+    }
+
+    fn f64(&mut self) -> f64 {
+        match self.below(6) {
+            0 => 0.0,
+            1 => -0.0,
+            2 => f64::from_bits(self.next()),
+            _ => self.below(1_000_000) as f64 / 997.0,
+        }
+    }
+}
+
+fn random_result(mix: &mut Mix) -> proto::v1::WorkerMessage {
+    use proto::v1;
+    let evaluations = (0..mix.below(5))
+        .map(|i| v1::GenomeResult {
+            index: i as u32,
+            evaluation: (mix.below(8) != 0).then(|| v1::Evaluation {
+                fitness: mix.f64(),
+                per_env: (0..mix.below(5)).map(|_| mix.f64()).collect(),
+                brain_steps: (0..mix.below(5))
+                    .map(|_| v1::BrainSteps {
+                        steps: (0..mix.below(6)).map(|_| mix.u64()).collect(),
+                    })
+                    .collect(),
+                collisions: mix.u64(),
+                robot_steps: mix.u64(),
+            }),
+        })
+        .collect();
+    v1::WorkerMessage {
+        body: Some(v1::worker_message::Body::Result(v1::Result {
+            lease_id: mix.u64(),
+            attempt: mix.u64() as u32,
+            evaluations,
+            busy_micros: mix.u64(),
+        })),
+    }
+}
+
+/// Decodes `bytes` both ways: the generated `v1::WorkerMessage` and the
+/// master's `encoded::WorkerMessage` must both refuse it or both read it,
+/// to the same fields (compared as prost's bytes, so NaN payloads and -0.0
+/// count).
+fn both_decodings_agree(bytes: &[u8]) -> bool {
+    use proto::{encoded, v1};
+    let generated = v1::WorkerMessage::decode(bytes);
+    let masters = encoded::WorkerMessage::decode(bytes);
+    match (generated, masters) {
+        (Ok(g), Ok(m)) => {
+            assert_eq!(
+                v1::WorkerMessage::from(m).encode_to_vec(),
+                g.encode_to_vec(),
+                "the master read {bytes:02x?} differently"
+            );
+            true
+        }
+        (Err(_), Err(_)) => false,
+        (g, m) => panic!(
+            "only one decoding refused {bytes:02x?}: generated {:?}, master's {:?}",
+            g.err(),
+            m.err()
+        ),
+    }
+}
+
+#[test]
+fn the_masters_reading_of_results_agrees_with_prost() {
+    // The master reads Results with proto::encoded's hand-written
+    // Evaluation (brain steps and per-environment scores without prost's
+    // nested vectors). It must read every message exactly as the generated
+    // code does and refuse exactly what it refuses.
+    let mut mix = Mix(15);
+    let mut messages = 0;
+    let mut refused = 0;
+    for _ in 0..3000 {
+        let bytes = random_result(&mut mix).encode_to_vec();
+        assert!(both_decodings_agree(&bytes));
+        messages += 1;
+        // Damaged copies: a byte changed, bytes cut off, a byte inserted.
+        for _ in 0..8 {
+            let mut b = bytes.clone();
+            match mix.below(3) {
+                0 if !b.is_empty() => {
+                    let at = mix.below(b.len() as u64) as usize;
+                    b[at] ^= 1 << mix.below(8);
+                }
+                1 => b.truncate(mix.below(b.len() as u64 + 1) as usize),
+                _ => {
+                    let at = mix.below(b.len() as u64 + 1) as usize;
+                    b.insert(at, mix.next() as u8);
+                }
+            }
+            refused += usize::from(!both_decodings_agree(&b));
+        }
+    }
+    // The damage must reach both outcomes, or the comparison proves little.
+    assert!(
+        refused > 2000 && refused < 22000,
+        "{refused} of 24000 damaged copies refused"
+    );
+    assert_eq!(messages, 3000);
+}
+
+#[test]
+fn the_masters_reading_of_results_takes_every_encoding_prost_takes() {
+    // Other encoders may write repeated scalars unpacked, fields out of
+    // order or twice, and fields this master does not know: an Evaluation
+    // built by hand that way (WorkerMessage.result.evaluations[0].evaluation).
+    fn key(tag: u64, wire: u64, b: &mut Vec<u8>) {
+        varint((tag << 3) | wire, b);
+    }
+    fn varint(mut v: u64, b: &mut Vec<u8>) {
+        while v >= 0x80 {
+            b.push(v as u8 | 0x80);
+            v >>= 7;
+        }
+        b.push(v as u8);
+    }
+    fn delimited(tag: u64, body: &[u8], b: &mut Vec<u8>) {
+        key(tag, 2, b);
+        varint(body.len() as u64, b);
+        b.extend_from_slice(body);
+    }
+    let mut e = Vec::new();
+    key(5, 0, &mut e); // robot_steps first
+    varint(450, &mut e);
+    for v in [0.25f64, -0.0, 3.5] {
+        key(2, 1, &mut e); // per_env unpacked, three of them (one spills)
+        e.extend_from_slice(&v.to_le_bytes());
+    }
+    let mut packed = Vec::new();
+    packed.extend_from_slice(&7.0f64.to_le_bytes());
+    delimited(2, &packed, &mut e); // and one more, packed
+    let mut steps = Vec::new();
+    for s in [3u64, 0, 1 << 40] {
+        key(1, 0, &mut steps); // BrainSteps.steps unpacked
+        varint(s, &mut steps);
+    }
+    key(9, 0, &mut steps); // unknown field inside BrainSteps
+    varint(1, &mut steps);
+    delimited(3, &steps, &mut e);
+    delimited(3, &[], &mut e); // an empty robot
+    key(1, 1, &mut e);
+    e.extend_from_slice(&1.0f64.to_le_bytes());
+    key(1, 1, &mut e); // fitness again: the last one counts
+    e.extend_from_slice(&2.5f64.to_le_bytes());
+    delimited(77, b"unknown", &mut e);
+    key(4, 0, &mut e);
+    varint(12, &mut e);
+    let mut genome = Vec::new();
+    key(1, 0, &mut genome);
+    varint(0, &mut genome);
+    delimited(2, &e, &mut genome);
+    let mut result = Vec::new();
+    key(1, 0, &mut result);
+    varint(9, &mut result);
+    delimited(3, &genome, &mut result);
+    let mut message = Vec::new();
+    delimited(3, &result, &mut message);
+    assert!(both_decodings_agree(&message));
+    let m = proto::encoded::WorkerMessage::decode(message.as_slice()).unwrap();
+    let Some(proto::encoded::WorkerBody::Result(r)) = m.body else {
+        panic!("not a result")
+    };
+    let e = r.evaluations[0].evaluation.clone().unwrap();
+    assert_eq!(e.fitness, 2.5);
+    assert_eq!(
+        e.per_env.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+        [0.25f64, -0.0, 3.5, 7.0].map(f64::to_bits)
+    );
+    assert_eq!(e.brain_steps, vec![vec![3, 0, 1 << 40], vec![]]);
+    assert_eq!((e.collisions, e.robot_steps), (12, 450));
+    // Wrong wire types are refused, as prost refuses them (Evaluation bodies).
+    for bad in [
+        [0x15u8, 0, 0, 0, 0].as_slice(), // per_env as a 32-bit value
+        &[0x18, 0x01],                   // brain_steps as a varint
+        &[0x0a, 0x00],                   // fitness length-delimited
+    ] {
+        let mut genome = Vec::new();
+        delimited(2, bad, &mut genome);
+        let mut result = Vec::new();
+        delimited(3, &genome, &mut result);
+        let mut message = Vec::new();
+        delimited(3, &result, &mut message);
+        assert!(!both_decodings_agree(&message));
     }
 }

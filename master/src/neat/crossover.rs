@@ -2,7 +2,7 @@
 
 use rustc_hash::FxHashMap as HashMap;
 
-use common::genome::{Genome, GenomeError, Link, Neuron, NeuronKind};
+use common::genome::{Genome, GenomeError, Link, Neuron, NeuronKind, PairFilter};
 use common::rng::RunRng;
 
 use super::mutate::Draft;
@@ -11,6 +11,15 @@ use super::mutate::Draft;
 pub const MATCHED_FROM_FIRST: f64 = 0.5;
 /// Probability that parent 1 dominates when the fitnesses are equal.
 pub const TIE_FIRST_DOMINANT: f64 = 0.5;
+
+/// Where the child's links are found by their ends.
+// The filter's 256 bytes stay on the stack on purpose: boxing it would be
+// the allocation it is there to avoid.
+#[allow(clippy::large_enum_variant)]
+enum Pairs {
+    Filter(PairFilter),
+    Table(HashMap<(u32, u32), usize>),
+}
 
 /// The child of parent 1 (`g1`, fitness `f1`) and parent 2.
 ///
@@ -24,6 +33,21 @@ pub fn crossover(
     f2: f64,
     combine: f64,
 ) -> Result<Genome, GenomeError> {
+    let table = g1.links().len() + g2.links().len() > PairFilter::MAX_LINKS;
+    crossover_with(rng, g1, f1, g2, f2, combine, table)
+}
+
+/// [`crossover`], finding the child's links by their ends with a hash
+/// table (`table`) or a [`PairFilter`].
+fn crossover_with(
+    rng: &mut RunRng,
+    g1: &Genome,
+    f1: f64,
+    g2: &Genome,
+    f2: f64,
+    combine: f64,
+    table: bool,
+) -> Result<Genome, GenomeError> {
     let first_dominant = if f1 > f2 {
         true
     } else if f2 > f1 {
@@ -34,17 +58,38 @@ pub fn crossover(
     let combine = rng.uniform() < combine;
     let (a, b) = (g1.links(), g2.links());
     let mut child: Vec<Link> = Vec::with_capacity(a.len().max(b.len()));
-    let mut by_pair: HashMap<(u32, u32), usize> =
-        HashMap::with_capacity_and_hasher(a.len() + b.len(), Default::default());
-    let mut add = |gene: &Link, overwrite: bool| match by_pair.get(&(gene.source, gene.target)) {
-        Some(&k) => {
-            if overwrite {
-                child[k].weight = gene.weight;
+    // The child's links by (source, target): a gene whose pair the child
+    // already has only sets that link's weight (when `overwrite`). Short
+    // children (most) use a filter, long ones a hash table; both answer as
+    // a table does (`tests::the_pair_filter_child_is_the_hash_table_child`).
+    let mut pairs = if table {
+        Pairs::Table(HashMap::with_capacity_and_hasher(
+            a.len() + b.len(),
+            Default::default(),
+        ))
+    } else {
+        Pairs::Filter(PairFilter::default())
+    };
+    let mut add = |gene: &Link, overwrite: bool| {
+        let at = match &pairs {
+            Pairs::Filter(f) => f.find(&child, gene.source, gene.target),
+            Pairs::Table(t) => t.get(&(gene.source, gene.target)).copied(),
+        };
+        match at {
+            Some(k) => {
+                if overwrite {
+                    child[k].weight = gene.weight;
+                }
             }
-        }
-        None => {
-            by_pair.insert((gene.source, gene.target), child.len());
-            child.push(*gene);
+            None => {
+                match &mut pairs {
+                    Pairs::Filter(f) => f.insert(gene.source, gene.target),
+                    Pairs::Table(t) => {
+                        t.insert((gene.source, gene.target), child.len());
+                    }
+                }
+                child.push(*gene);
+            }
         }
     };
     let (mut i, mut j) = (0, 0);
@@ -106,4 +151,76 @@ pub fn crossover(
         preference: g1.module_width() == 3,
     }
     .finish()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use common::sample::sample_genome;
+    use common::{Domain, Method};
+
+    /// `g` with its links given new innovation ids from `base` on and new
+    /// weights: the same (source, target) pairs under other genes, as two
+    /// generations' separate innovation tables can make them.
+    fn reinnovated(g: &Genome, base: u64, rng: &mut RunRng) -> Genome {
+        let links = g
+            .links()
+            .iter()
+            .enumerate()
+            .map(|(k, l)| Link {
+                innovation: base + 2 * k as u64,
+                weight: rng.uniform() * 3.0 - 1.5,
+                ..*l
+            })
+            .collect();
+        Genome::new(
+            g.neurons().to_vec(),
+            links,
+            g.module_width() == 3,
+            &Default::default(),
+        )
+        .expect("same structure")
+    }
+
+    #[test]
+    fn the_pair_filter_child_is_the_hash_table_child() {
+        // Parents that share (source, target) pairs under different
+        // innovations, with equal and unequal fitness and both combine
+        // settings: the filter and the table must give the same child and
+        // leave the generator in the same state.
+        let mut rng = RunRng::new(11);
+        let mut repeats = 0;
+        for case in 0..600u64 {
+            let (d, m) = (
+                Domain::ALL[case as usize % 4],
+                Method::ALL[case as usize % 8],
+            );
+            let g1 = sample_genome(d, m, case, (case % 9) as usize);
+            let other = sample_genome(d, m, case + 1000, (case % 7) as usize);
+            let g2 = if case % 3 == 0 {
+                other
+            } else {
+                reinnovated(&g1, 5000 + case, &mut rng)
+            };
+            let (f1, f2) = if case % 5 == 0 {
+                (1.0, 1.0)
+            } else {
+                (1.0 + (case % 2) as f64, 1.5)
+            };
+            let combine = if case % 4 < 2 { 1.0 } else { 0.0 };
+            let (mut r1, mut r2) = (rng.clone(), rng.clone());
+            let by_filter = crossover_with(&mut r1, &g1, f1, &g2, f2, combine, false);
+            let by_table = crossover_with(&mut r2, &g1, f1, &g2, f2, combine, true);
+            assert_eq!(by_filter, by_table, "case {case}");
+            assert_eq!(
+                r1.uniform().to_bits(),
+                r2.uniform().to_bits(),
+                "case {case}"
+            );
+            let child = by_table.expect("valid parents make a valid child");
+            repeats += usize::from(child.links().len() < g1.links().len() + g2.links().len());
+            rng.uniform();
+        }
+        assert!(repeats > 300, "only {repeats} cases merged a repeated pair");
+    }
 }

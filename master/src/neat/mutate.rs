@@ -113,8 +113,12 @@ impl Draft {
 
     /// The finished genome, validated.
     pub fn finish(mut self) -> Result<Genome, GenomeError> {
-        self.neurons.sort_by_key(|n| n.id);
-        self.links.sort_by_key(|l| l.innovation);
+        // `Genome::new` sorts the neurons by id (stably, as this did); a
+        // draft's links are mostly in order already, and checking spares
+        // the stable sort's scratch allocation.
+        if !self.links.is_sorted_by_key(|l| l.innovation) {
+            self.links.sort_by_key(|l| l.innovation);
+        }
         Genome::new(
             self.neurons,
             self.links,

@@ -126,17 +126,16 @@ pub fn apportion(weights: &[f64], n: usize) -> Vec<usize> {
 }
 
 /// Where a genome looks for its species: its parent species 1 and 2 (those
-/// in the table), then every other species in table order.
-fn search_order(species: &[Species], parents: &[Option<u64>; 2]) -> Vec<usize> {
-    let mut order: Vec<usize> = parents
-        .iter()
-        .flatten()
-        .filter_map(|p| species.binary_search_by_key(p, |s| s.id).ok())
-        .collect();
-    order.dedup();
-    let first = order.clone();
-    order.extend((0..species.len()).filter(|k| !first.contains(k)));
-    order
+/// in the table), then every other species in table order. An iterator, so
+/// that speciating a genome allocates nothing.
+fn search_order(species: &[Species], parents: &[Option<u64>; 2]) -> impl Iterator<Item = usize> {
+    let find = |p: Option<u64>| p.and_then(|id| species.binary_search_by_key(&id, |s| s.id).ok());
+    let first = find(parents[0]);
+    let second = find(parents[1]).filter(|&k| Some(k) != first);
+    first
+        .into_iter()
+        .chain(second)
+        .chain((0..species.len()).filter(move |&k| Some(k) != first && Some(k) != second))
 }
 
 impl Population {
@@ -191,19 +190,25 @@ impl Population {
         self.complexity_ref = self.complexity;
     }
 
+    /// The first species in individual i's search order whose
+    /// representative is closer than the threshold.
+    fn compatible(&self, i: usize, index: &HashMap<u64, usize>, cfg: &NeatConfig) -> Option<usize> {
+        let ind = &self.individuals[i];
+        search_order(&self.species, &ind.parent_species).find(|&k| {
+            let rep = &self.individuals[index[&self.species[k].members[0]]].genome;
+            distance(&ind.genome, rep, cfg) < self.threshold
+        })
+    }
+
     /// Places individual i in the first compatible species (its parent
     /// species first), or founds a new one. `index` maps genome ids to list
     /// positions (at least those of the representatives).
     fn speciate(&mut self, i: usize, index: &HashMap<u64, usize>, cfg: &NeatConfig) {
-        let ind = &self.individuals[i];
-        for k in search_order(&self.species, &ind.parent_species) {
-            let rep = &self.individuals[index[&self.species[k].members[0]]].genome;
-            if distance(&ind.genome, rep, cfg) < self.threshold {
-                let id = ind.id;
-                self.species[k].members.push(id);
-                self.individuals[i].species = self.species[k].id;
-                return;
-            }
+        if let Some(k) = self.compatible(i, index, cfg) {
+            let id = self.individuals[i].id;
+            self.species[k].members.push(id);
+            self.individuals[i].species = self.species[k].id;
+            return;
         }
         let sid = self.next_species;
         self.next_species += 1;
@@ -217,10 +222,15 @@ impl Population {
         let index = self.index();
         let fit = |id: &u64| self.individuals[index[id]].fitness();
         let age = |id: &u64| self.individuals[index[id]].age;
+        // Each member's (fitness, age) looked up once, not at every comparison.
+        let mut keyed: Vec<(f64, u32, u64)> = Vec::new();
         for s in self.species.iter_mut() {
+            keyed.clear();
+            keyed.extend(s.members.iter().map(|id| (fit(id), age(id), *id)));
             // Stable: ties in (fitness, age) keep their previous order.
-            s.members
-                .sort_by(|a, b| fit(b).total_cmp(&fit(a)).then(age(a).cmp(&age(b))));
+            keyed.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+            s.members.clear();
+            s.members.extend(keyed.iter().map(|k| k.2));
         }
         let champion = self.champion_fitness();
         let mut stagnation_seen = false;
@@ -423,17 +433,9 @@ impl Population {
         let old: HashMap<u64, Species> = self.species.drain(..).map(|s| (s.id, s)).collect();
         let index = self.index();
         for i in 0..self.individuals.len() {
-            let mut placed = false;
-            for k in search_order(&self.species, &self.individuals[i].parent_species) {
-                let rep = &self.individuals[index[&self.species[k].members[0]]].genome;
-                if distance(&self.individuals[i].genome, rep, cfg) < self.threshold {
-                    self.species[k].members.push(self.individuals[i].id);
-                    self.individuals[i].species = self.species[k].id;
-                    placed = true;
-                    break;
-                }
-            }
-            if placed {
+            if let Some(k) = self.compatible(i, &index, cfg) {
+                self.species[k].members.push(self.individuals[i].id);
+                self.individuals[i].species = self.species[k].id;
                 continue;
             }
             let current = self.individuals[i].species;

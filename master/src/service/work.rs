@@ -42,7 +42,7 @@ impl proto::encoded::work_server::Work for WorkService {
 
     async fn session(
         &self,
-        req: Request<Streaming<v1::WorkerMessage>>,
+        req: Request<Streaming<encoded::WorkerMessage>>,
     ) -> Result<Response<MasterStream>, Status> {
         super::auth::check(self.master.token.as_deref(), &req)?;
         if self.master.is_draining() {
@@ -53,7 +53,7 @@ impl proto::encoded::work_server::Work for WorkService {
             .message()
             .await?
             .ok_or_else(|| Status::invalid_argument("the stream closed before Hello"))?;
-        let Some(v1::worker_message::Body::Hello(hello)) = first.body else {
+        let Some(encoded::WorkerBody::Hello(hello)) = first.body else {
             return Err(Status::invalid_argument(
                 "the first message of a session must be Hello",
             ));
@@ -137,9 +137,9 @@ impl proto::encoded::work_server::Work for WorkService {
     }
 }
 
-fn handle(master: &Arc<Master>, worker: u64, msg: v1::WorkerMessage) -> Result<(), Status> {
+fn handle(master: &Arc<Master>, worker: u64, msg: encoded::WorkerMessage) -> Result<(), Status> {
     match msg.body {
-        Some(v1::worker_message::Body::Result(r)) => {
+        Some(encoded::WorkerBody::Result(r)) => {
             let outcome =
                 master
                     .sched
@@ -159,7 +159,7 @@ fn handle(master: &Arc<Master>, worker: u64, msg: v1::WorkerMessage) -> Result<(
                 }
             }
         }
-        Some(v1::worker_message::Body::Reject(r)) => {
+        Some(encoded::WorkerBody::Reject(r)) => {
             tracing::warn!(worker, lease = r.lease_id, reason = %r.reason, "worker rejected a lease");
             master
                 .sched
@@ -168,8 +168,8 @@ fn handle(master: &Arc<Master>, worker: u64, msg: v1::WorkerMessage) -> Result<(
                 .reject(worker, r.lease_id, r.attempt, &r.reason);
             master.pump();
         }
-        Some(v1::worker_message::Body::Heartbeat(_)) => {}
-        Some(v1::worker_message::Body::Hello(_)) => {
+        Some(encoded::WorkerBody::Heartbeat(_)) => {}
+        Some(encoded::WorkerBody::Hello(_)) => {
             return Err(Status::invalid_argument(
                 "Hello may only be the first message of a session",
             ));
