@@ -8,6 +8,9 @@
 #
 #   scripts/master-cpu.sh [repeats]     (about 30 s per repeat on 2 cores)
 #   MBH_BIN_DIR=/path/to/other/build scripts/master-cpu.sh   (to compare builds)
+#   MBH_CALLGRIND=1 scripts/master-cpu.sh   (the master under callgrind: also
+#       its instructions per evaluation after start-up, a figure that does not
+#       move with the machine's noise; about 1 minute)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 BIN=${MBH_BIN_DIR:-target/release}
@@ -29,9 +32,11 @@ cpu() { awk '{print $14 + $15}' "/proc/$1/stat"; }   # USER_HZ ticks (100/s)
 for r in $(seq "$REPEATS"); do
   port=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])')
   db="$TMP/r$r.sqlite"
-  "$BIN/master" serve --listen "127.0.0.1:$port" --db "$db" >"$TMP/master$r.log" 2>&1 &
+  cg=()
+  [ -n "${MBH_CALLGRIND:-}" ] && cg=(valgrind --tool=callgrind --callgrind-out-file="$TMP/cg$r.out")
+  "${cg[@]}" "$BIN/master" serve --listen "127.0.0.1:$port" --db "$db" >"$TMP/master$r.log" 2>&1 &
   mpid=$!
-  for _ in $(seq 100); do "$BIN/master" health --addr "http://127.0.0.1:$port" >/dev/null 2>&1 && break; sleep 0.1; done
+  for _ in $(seq 600); do "$BIN/master" health --addr "http://127.0.0.1:$port" >/dev/null 2>&1 && break; sleep 0.1; done
   for i in 1 2; do
     "$BIN/worker" connect "http://127.0.0.1:$port" --slots 1 --name "w$i" >"$TMP/worker$r-$i.log" 2>&1 &
   done
@@ -61,4 +66,13 @@ e, t0, t1, c0, c1 = map(float, sys.argv[1:])
 cpu = (c1 - c0) / 100
 print(f"{e:.0f} evaluations in {t1 - t0:.1f} s ({e / (t1 - t0):.0f}/s); master CPU {cpu:.2f} s = {cpu * 1e6 / e:.2f} us per evaluation")
 PY
+  if [ -n "${MBH_CALLGRIND:-}" ]; then
+    # Start-up (opening the store, computing the evaluation fingerprint) is
+    # Master::open's inclusive count; the rest is the experiment's.
+    total=$(awk '/^summary:/ {print $2}' "$TMP/cg$r.out")
+    open=$(callgrind_annotate --inclusive=yes "$TMP/cg$r.out" 2>/dev/null \
+      | awk '/master::service::Master::open \[/ && !n {gsub(",", "", $1); print $1; n = 1}' || true)
+    python3 -c 'import sys; t, o, e = map(float, sys.argv[1:]); print(f"master instructions per evaluation after start-up: {(t - o) / e:.0f} (total {t:.0f}, start-up {o:.0f})")' \
+      "$total" "${open:-0}" "$evals"
+  fi
 done
