@@ -73,8 +73,8 @@ impl Default for SchedulerConfig {
             min_deadline: Duration::from_secs(30),
             deadline_factor: 4.0,
             batch_seconds: 0.25,
-            max_batch: 64,
-            in_flight_per_slot: 128,
+            max_batch: 128,
+            in_flight_per_slot: 256,
             audit_rate: DEFAULT_AUDIT_RATE,
         }
     }
@@ -646,7 +646,11 @@ impl Scheduler {
         }
         let lease_id = self.next_lease;
         self.next_lease += 1;
-        let expected = w.rate.map_or(0.0, |r| size as f64 / (r * w.slots as f64));
+        // The batch is done after the work already queued at the worker
+        // (its pipeline holds up to `in_flight_per_slot` genomes per slot).
+        let expected = w
+            .rate
+            .map_or(0.0, |r| (w.in_flight + size) as f64 / (r * w.slots as f64));
         let deadline = now
             + self.config.min_deadline.max(Duration::from_secs_f64(
                 expected * self.config.deadline_factor,
@@ -1482,6 +1486,44 @@ mod tests {
             sizes.iter().all(|&n| n <= 2) && sizes.contains(&2),
             "{sizes:?}"
         );
+    }
+
+    #[test]
+    fn a_lease_deadline_covers_the_work_queued_before_it() {
+        // A slow worker's pipeline holds many batches; each lease's
+        // deadline must leave time for the batches queued ahead of it, or
+        // leases would expire while waiting at a healthy worker.
+        let t0 = Instant::now();
+        let mut s = scheduler();
+        s.config.min_deadline = Duration::from_millis(1);
+        let (w1, mut rx1) = worker(&mut s, 2, t0);
+        s.pump(t0);
+        let first = assigns(&mut rx1);
+        // 2 genomes in 1 s of CPU: 2 genomes/s per slot, 4/s for the worker.
+        let mut r = answer(&first[0], 1.0);
+        r.busy_micros = 1_000_000;
+        assert_eq!(s.result(w1, r, t0), ResultOutcome::Accepted);
+        let queued = POPULATION - 2;
+        s.add_run(2, run(), ProfileKind::Corrected);
+        let before = unix_ms_in(Duration::ZERO);
+        s.pump(t0);
+        let leased = assigns(&mut rx1);
+        assert_eq!(
+            leased.iter().map(|a| a.genomes.len()).sum::<usize>(),
+            POPULATION
+        );
+        let mut ahead = queued;
+        for a in &leased {
+            ahead += a.genomes.len();
+            // deadline_factor 4 x (genomes queued up to and with this one) / 4 per s.
+            let due = before + (4.0 * ahead as f64 / 4.0 * 1000.0) as i64;
+            assert!(a.deadline_unix_ms >= due, "{} < {due}", a.deadline_unix_ms);
+            assert!(
+                a.deadline_unix_ms <= due + 2000,
+                "{} > {due}",
+                a.deadline_unix_ms
+            );
+        }
     }
 
     /// An evaluation that depends on the genome only (what an honest
