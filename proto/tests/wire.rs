@@ -318,16 +318,15 @@ fn the_hand_written_genome_encoder_agrees_with_prost_on_edge_values() {
     }
 }
 
-/// A small deterministic generator for the cases below (splitmix64).
+/// A small deterministic generator for the cases below: the splitmix64
+/// sequence from a seed, with the core's mixing step.
 struct Mix(u64);
 
 impl Mix {
     fn next(&mut self) -> u64 {
+        let z = common::rng::splitmix64(self.0);
         self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
+        z
     }
 
     fn below(&mut self, n: u64) -> u64 {
