@@ -463,8 +463,9 @@ impl Genome {
         preference: bool,
         limits: &GenomeLimits,
     ) -> Result<Genome, GenomeError> {
-        // Stable, so equal ids keep their order; reproduction's drafts come
-        // sorted, and the check spares the sort's scratch allocation.
+        // Stable, so equal ids keep their order. A mutant's neurons come
+        // sorted (a crossover child's do not), and the check spares the
+        // sort's scratch allocation.
         if !neurons.is_sorted_by_key(|n| n.id) {
             neurons.sort_by_key(|n| n.id);
         }
