@@ -375,12 +375,23 @@ impl NeuronLookup {
         let k = self.slots[(id & 0xff) as usize] as usize;
         match neurons.get(k.wrapping_sub(1)) {
             Some(n) if n.id == id => Some(n),
-            _ => neurons
-                .binary_search_by_key(&id, |n| n.id)
-                .ok()
-                .map(|k| &neurons[k]),
+            _ => neuron_by_id(neurons, id),
         }
     }
+}
+
+/// The neuron with `id` in `neurons`, sorted by id (a binary search).
+fn neuron_by_id(neurons: &[Neuron], id: u32) -> Option<&Neuron> {
+    neurons
+        .binary_search_by_key(&id, |n| n.id)
+        .ok()
+        .map(|k| &neurons[k])
+}
+
+/// A link's (source, target) as one key.
+#[inline]
+fn pair_key(source: u32, target: u32) -> u64 {
+    (u64::from(source) << 32) | u64::from(target)
 }
 
 /// A set of link (source, target) pairs for a growing list of up to
@@ -400,8 +411,7 @@ impl PairFilter {
 
     #[inline]
     fn bit(source: u32, target: u32) -> (usize, u64) {
-        let pair = (u64::from(source) << 32) | u64::from(target);
-        let b = (pair.wrapping_mul(0x9e37_79b9_7f4a_7c15) >> 53) as usize;
+        let b = (pair_key(source, target).wrapping_mul(0x9e37_79b9_7f4a_7c15) >> 53) as usize;
         (b / 64, 1u64 << (b % 64))
     }
 
@@ -444,8 +454,11 @@ fn first_repeated_pair(links: &[Link]) -> Option<(usize, u64)> {
     }
     // Sorted by (pair, position): in each run of one pair, the second entry
     // is the pair's first repeat and the first entry its first occurrence.
-    let key = |l: &Link| (u64::from(l.source) << 32) | u64::from(l.target);
-    let mut order: Vec<(u64, usize)> = links.iter().map(key).zip(0..).collect();
+    let mut order: Vec<(u64, usize)> = links
+        .iter()
+        .map(|l| pair_key(l.source, l.target))
+        .zip(0..)
+        .collect();
     order.sort_unstable();
     order
         .chunk_by(|a, b| a.0 == b.0)
@@ -727,10 +740,7 @@ impl Genome {
 
     /// The neuron with this id (binary search: the neurons are sorted by id).
     pub fn neuron(&self, id: u32) -> Option<&Neuron> {
-        self.neurons
-            .binary_search_by_key(&id, |n| n.id)
-            .ok()
-            .map(|k| &self.neurons[k])
+        neuron_by_id(&self.neurons, id)
     }
 
     /// The links, in ascending innovation order.

@@ -443,20 +443,26 @@ impl From<WorkerMessage> for v1::WorkerMessage {
                 WorkerBody::Hello(h) => V::Hello(h),
                 WorkerBody::Heartbeat(h) => V::Heartbeat(h),
                 WorkerBody::Reject(r) => V::Reject(r),
-                WorkerBody::Result(r) => V::Result(v1::Result {
-                    lease_id: r.lease_id,
-                    attempt: r.attempt,
-                    evaluations: r
-                        .evaluations
-                        .into_iter()
-                        .map(|g| v1::GenomeResult {
-                            index: g.index,
-                            evaluation: g.evaluation.map(|e| e.to_v1()),
-                        })
-                        .collect(),
-                    busy_micros: r.busy_micros,
-                }),
+                WorkerBody::Result(r) => V::Result(r.into()),
             }),
+        }
+    }
+}
+
+impl From<WorkerResult> for v1::Result {
+    fn from(r: WorkerResult) -> v1::Result {
+        v1::Result {
+            lease_id: r.lease_id,
+            attempt: r.attempt,
+            evaluations: r
+                .evaluations
+                .into_iter()
+                .map(|g| v1::GenomeResult {
+                    index: g.index,
+                    evaluation: g.evaluation.map(|e| e.to_v1()),
+                })
+                .collect(),
+            busy_micros: r.busy_micros,
         }
     }
 }

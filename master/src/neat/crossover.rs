@@ -21,6 +21,26 @@ enum Pairs {
     Table(HashMap<(u32, u32), usize>),
 }
 
+impl Pairs {
+    /// Where in `child` (the links added so far) a link has `gene`'s ends.
+    fn find(&self, child: &[Link], gene: &Link) -> Option<usize> {
+        match self {
+            Pairs::Filter(f) => f.find(child, gene.source, gene.target),
+            Pairs::Table(t) => t.get(&(gene.source, gene.target)).copied(),
+        }
+    }
+
+    /// Records that `gene`'s ends are the child's link at position `at`.
+    fn insert(&mut self, gene: &Link, at: usize) {
+        match self {
+            Pairs::Filter(f) => f.insert(gene.source, gene.target),
+            Pairs::Table(t) => {
+                t.insert((gene.source, gene.target), at);
+            }
+        }
+    }
+}
+
 /// The child of parent 1 (`g1`, fitness `f1`) and parent 2.
 ///
 /// Draws: the tie test (only when f1 == f2), the combine flag (`u <
@@ -70,26 +90,15 @@ fn crossover_with(
     } else {
         Pairs::Filter(PairFilter::default())
     };
-    let mut add = |gene: &Link, overwrite: bool| {
-        let at = match &pairs {
-            Pairs::Filter(f) => f.find(&child, gene.source, gene.target),
-            Pairs::Table(t) => t.get(&(gene.source, gene.target)).copied(),
-        };
-        match at {
-            Some(k) => {
-                if overwrite {
-                    child[k].weight = gene.weight;
-                }
+    let mut add = |gene: &Link, overwrite: bool| match pairs.find(&child, gene) {
+        Some(k) => {
+            if overwrite {
+                child[k].weight = gene.weight;
             }
-            None => {
-                match &mut pairs {
-                    Pairs::Filter(f) => f.insert(gene.source, gene.target),
-                    Pairs::Table(t) => {
-                        t.insert((gene.source, gene.target), child.len());
-                    }
-                }
-                child.push(*gene);
-            }
+        }
+        None => {
+            pairs.insert(gene, child.len());
+            child.push(*gene);
         }
     };
     let (mut i, mut j) = (0, 0);
