@@ -36,7 +36,7 @@ pub struct BenchRow {
     /// Mean fitness (a check that the work was real).
     pub mean_fitness: f64,
     /// The SIMD lane path evaluation ran on (`avx512`, `avx2`, `portable`;
-    /// `MBH_LANES` caps it); every path gives the same bits.
+    /// `MBH_LANES` picks it, AVX2 by default); every path gives the same bits.
     pub lanes: &'static str,
 }
 

@@ -216,7 +216,7 @@ fn fingerprint_is_stable_across_processes() {
     assert!(fp.trim().chars().all(|c| c.is_ascii_hexdigit()));
 }
 
-/// Every lane path (`MBH_LANES` caps it: AVX-512, AVX2, the scalar calls)
+/// Every lane path (`MBH_LANES` picks it: AVX-512, AVX2, the scalar calls)
 /// gives the same fingerprint and the same evaluations of golden genomes
 /// in every domain, in separate processes. On a CPU without a path the cap
 /// changes nothing, and the test still passes (it then proves less).
@@ -242,29 +242,42 @@ fn every_lane_path_gives_the_same_bits() {
         }
     }
     // The cap is honoured: bench reports the path it ran on.
-    let bench = |lanes: &str| -> String {
-        let out = run(
-            lanes,
-            &[
-                "bench",
-                "--genomes",
-                "1",
-                "--domain",
-                "dual_task",
-                "--method",
-                "1M",
-                "--json",
-            ],
-        );
+    let bench_args = [
+        "bench",
+        "--genomes",
+        "1",
+        "--domain",
+        "dual_task",
+        "--method",
+        "1M",
+        "--json",
+    ];
+    let lanes_of = |out: Vec<u8>| -> String {
         let v: Value = serde_json::from_slice(out.split(|&b| b == b'\n').next().unwrap()).unwrap();
         v["lanes"].as_str().unwrap().to_string()
     };
+    let bench = |lanes: &str| lanes_of(run(lanes, &bench_args));
     assert_eq!(bench("portable"), "portable");
     let widest_path = bench("avx512");
     assert!(["avx512", "avx2", "portable"].contains(&widest_path.as_str()));
     if widest_path != "portable" {
         assert_eq!(bench("avx2"), "avx2");
     }
+    // Unset, the path is AVX2 where the CPU has it: AVX-512 is opt-in
+    // (it measured slower, `docs/performance.md` section 6).
+    let o = Command::new(WORKER)
+        .args(bench_args)
+        .env_remove("MBH_LANES")
+        .output()
+        .expect("run worker");
+    assert!(o.status.success());
+    let default_path = lanes_of(o.stdout);
+    let expected = if widest_path == "portable" {
+        "portable"
+    } else {
+        "avx2"
+    };
+    assert_eq!(default_path, expected);
     // A typo in the cap is an error, not silently the widest path.
     let o = Command::new(WORKER)
         .args(["fingerprint"])

@@ -410,8 +410,10 @@ pub enum Path {
 /// The detected arithmetic path, 0 until the first [`Path::detect_arithmetic`].
 static DETECTED: AtomicU8 = AtomicU8::new(0);
 
-/// Environment variable that caps the lane path (`avx512`, `avx2` or
-/// `portable`), to compare paths side by side; results are the same bits
+/// Environment variable that picks the lane path: `avx512` (opt-in, where
+/// the CPU has it), `avx2` (the default) or `portable`, to compare paths
+/// side by side; a path the CPU lacks falls back to the next narrower
+/// one. Results are the same bits
 /// on every path, so only speed changes. Read once per process; the
 /// binaries refuse any other value at start-up ([`check_path_env`]).
 pub const PATH_ENV: &str = "MBH_LANES";
@@ -430,7 +432,7 @@ pub fn check_path_env() -> Result<(), String> {
 }
 
 impl Path {
-    /// The widest path for the lane *transcendentals* (CORE-MATH's bits):
+    /// The path for the lane *transcendentals* (CORE-MATH's bits):
     /// [`Path::detect_arithmetic`] when CORE-MATH is the libm in use,
     /// otherwise portable (only a correctly rounded scalar function has
     /// unique bits for lanes to match).
@@ -443,10 +445,18 @@ impl Path {
         }
     }
 
-    /// The widest path for lane *arithmetic* (add, multiply, divide and
-    /// square root are correctly rounded everywhere): AVX-512F with FMA,
-    /// else AVX2 with FMA, else portable, capped by [`PATH_ENV`]. Detected
-    /// once and cached.
+    /// The path for lane *arithmetic* (add, multiply, divide and square
+    /// root are correctly rounded everywhere): AVX2 with FMA when the CPU
+    /// has it, else portable; AVX-512 only when [`PATH_ENV`] asks for it
+    /// (`avx512`) and the CPU has it; `avx2` or `portable` there caps the
+    /// path. Detected once and cached.
+    ///
+    /// Why AVX2 and not the widest path: measured side by side on every CPU
+    /// this project has run on, eight lanes never beat four. On the Intel
+    /// Xeon of 2026-12-21 (Skylake-SP, family 6 model 85) the AVX-512 path
+    /// was 8% to 20% slower in all four domains (`docs/performance.md`
+    /// section 6, sixth round): the work is short dependent chains, and
+    /// 512-bit arithmetic lowers that core's clock.
     #[inline(always)]
     pub fn detect_arithmetic() -> Path {
         match DETECTED.load(Ordering::Relaxed) {
@@ -457,32 +467,54 @@ impl Path {
         }
     }
 
-    #[cold]
-    fn detect_slow() -> Path {
-        let mut path = Path::Portable;
+    /// The widest path the CPU itself can run: AVX-512F with FMA, else
+    /// AVX2 with FMA, else portable (what the tests cover).
+    fn hardware() -> Path {
         #[cfg(target_arch = "x86_64")]
         {
             let fma = std::arch::is_x86_feature_detected!("fma");
             if fma && std::arch::is_x86_feature_detected!("avx512f") {
-                path = Path::Avx512;
+                return Path::Avx512;
             } else if fma && std::arch::is_x86_feature_detected!("avx2") {
-                path = Path::Avx2;
+                return Path::Avx2;
             }
         }
-        let cap = match std::env::var(PATH_ENV).as_deref() {
-            Ok("avx2") => Path::Avx2,
-            Ok("portable") => Path::Portable,
-            _ => Path::Avx512,
-        };
-        let rank = |p: Path| match p {
+        Path::Portable
+    }
+
+    /// Rank for comparing widths: 1 is the widest.
+    fn rank(self) -> u8 {
+        match self {
             Path::Avx512 => 1,
             Path::Avx2 => 2,
             Path::Portable => 3,
-        };
-        if rank(cap) > rank(path) {
-            path = cap;
         }
-        DETECTED.store(rank(path), Ordering::Relaxed);
+    }
+
+    /// The narrower of two paths.
+    fn narrower(self, other: Path) -> Path {
+        if self.rank() >= other.rank() {
+            self
+        } else {
+            other
+        }
+    }
+
+    /// The widest path [`PATH_ENV`] allows: `avx512` any, `avx2` up to
+    /// AVX2, `portable` only portable; unset (or, past start-up's check,
+    /// anything else) up to AVX2, the default.
+    fn env_cap() -> Path {
+        match std::env::var(PATH_ENV).as_deref() {
+            Ok("avx512") => Path::Avx512,
+            Ok("portable") => Path::Portable,
+            _ => Path::Avx2,
+        }
+    }
+
+    #[cold]
+    fn detect_slow() -> Path {
+        let path = Path::hardware().narrower(Path::env_cap());
+        DETECTED.store(path.rank(), Ordering::Relaxed);
         path
     }
 
@@ -495,10 +527,16 @@ impl Path {
         }
     }
 
-    /// Every arithmetic path this CPU can run, widest first (for tests).
+    /// Every arithmetic path this CPU can run, widest first (for tests):
+    /// AVX-512 included where the CPU has it, though only [`PATH_ENV`]
+    /// selects it for evaluation; `avx2` or `portable` there narrows the list.
     pub fn available_arithmetic() -> Vec<Path> {
+        let widest = match std::env::var(PATH_ENV).as_deref() {
+            Ok("avx2") | Ok("portable") => Path::hardware().narrower(Path::env_cap()),
+            _ => Path::hardware(),
+        };
         let mut out = Vec::new();
-        match Path::detect_arithmetic() {
+        match widest {
             Path::Avx512 => out.extend([Path::Avx512, Path::Avx2]),
             Path::Avx2 => out.push(Path::Avx2),
             Path::Portable => {}
