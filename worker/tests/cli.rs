@@ -218,8 +218,8 @@ fn fingerprint_is_stable_across_processes() {
 
 /// Every lane path (`MBH_LANES` picks it: AVX-512, AVX2, the scalar calls)
 /// gives the same fingerprint and the same evaluations of golden genomes
-/// in every domain, in separate processes. On a CPU without a path the cap
-/// changes nothing, and the test still passes (it then proves less).
+/// in every domain, in separate processes. On a CPU without a path, asking
+/// for it gives the next narrower one, and the test still passes (it then proves less).
 #[test]
 fn every_lane_path_gives_the_same_bits() {
     let run = |lanes: &str, args: &[&str]| {
@@ -241,7 +241,7 @@ fn every_lane_path_gives_the_same_bits() {
             }
         }
     }
-    // The cap is honoured: bench reports the path it ran on.
+    // The choice is honoured: bench reports the path it ran on.
     let bench_args = [
         "bench",
         "--genomes",

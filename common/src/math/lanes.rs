@@ -453,10 +453,11 @@ impl Path {
     ///
     /// Why AVX2 and not the widest path: measured side by side on every CPU
     /// this project has run on, eight lanes never beat four. On the Intel
-    /// Xeon of 2026-12-21 (Skylake-SP, family 6 model 85) the AVX-512 path
-    /// was 8% to 20% slower in all four domains (`docs/performance.md`
-    /// section 6, sixth round): the work is short dependent chains, and
-    /// 512-bit arithmetic lowers that core's clock.
+    /// Xeon of 2026-12-21 (Skylake-SP, family 6 model 85) AVX2 ran 1.06x
+    /// to 1.18x as fast as AVX-512 in three domains and 0.98x to 1.08x in
+    /// two rooms (`docs/performance.md` section 6, sixth round): the work
+    /// is short dependent chains, and 512-bit arithmetic lowers that
+    /// core's clock.
     #[inline(always)]
     pub fn detect_arithmetic() -> Path {
         match DETECTED.load(Ordering::Relaxed) {
@@ -500,20 +501,20 @@ impl Path {
         }
     }
 
-    /// The widest path [`PATH_ENV`] allows: `avx512` any, `avx2` up to
-    /// AVX2, `portable` only portable; unset (or, past start-up's check,
-    /// anything else) up to AVX2, the default.
-    fn env_cap() -> Path {
+    /// The path [`PATH_ENV`] asks for, if it is set (start-up's check has
+    /// refused any other value; one that slips past counts as unset).
+    fn env_choice() -> Option<Path> {
         match std::env::var(PATH_ENV).as_deref() {
-            Ok("avx512") => Path::Avx512,
-            Ok("portable") => Path::Portable,
-            _ => Path::Avx2,
+            Ok("avx512") => Some(Path::Avx512),
+            Ok("avx2") => Some(Path::Avx2),
+            Ok("portable") => Some(Path::Portable),
+            _ => None,
         }
     }
 
     #[cold]
     fn detect_slow() -> Path {
-        let path = Path::hardware().narrower(Path::env_cap());
+        let path = Path::hardware().narrower(Path::env_choice().unwrap_or(Path::Avx2));
         DETECTED.store(path.rank(), Ordering::Relaxed);
         path
     }
@@ -531,10 +532,7 @@ impl Path {
     /// AVX-512 included where the CPU has it, though only [`PATH_ENV`]
     /// selects it for evaluation; `avx2` or `portable` there narrows the list.
     pub fn available_arithmetic() -> Vec<Path> {
-        let widest = match std::env::var(PATH_ENV).as_deref() {
-            Ok("avx2") | Ok("portable") => Path::hardware().narrower(Path::env_cap()),
-            _ => Path::hardware(),
-        };
+        let widest = Path::hardware().narrower(Path::env_choice().unwrap_or(Path::Avx512));
         let mut out = Vec::new();
         match widest {
             Path::Avx512 => out.extend([Path::Avx512, Path::Avx2]),
