@@ -412,10 +412,10 @@ static DETECTED: AtomicU8 = AtomicU8::new(0);
 
 /// Environment variable that picks the lane path: `avx512` (opt-in, where
 /// the CPU has it), `avx2` (the default) or `portable`, to compare paths
-/// side by side; a path the CPU lacks falls back to the next narrower
-/// one. Results are the same bits
-/// on every path, so only speed changes. Read once per process; the
-/// binaries refuse any other value at start-up ([`check_path_env`]).
+/// side by side; a path the CPU lacks falls back to the next narrower one.
+/// Results are the same bits on every path, so only speed changes. Read
+/// once per process; the binaries refuse any other value at start-up
+/// ([`check_path_env`]).
 pub const PATH_ENV: &str = "MBH_LANES";
 
 /// Checks [`PATH_ENV`] for the binaries to call at start-up: unset, or
