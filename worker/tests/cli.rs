@@ -219,18 +219,23 @@ fn fingerprint_is_stable_across_processes() {
 /// Every lane path (`MBH_LANES` picks it: AVX-512, AVX2, the scalar calls)
 /// gives the same fingerprint and the same evaluations of golden genomes
 /// in every domain, in separate processes. On a CPU without a path, asking
-/// for it gives the next narrower one, and the test still passes (it then proves less).
+/// for it gives the next narrower one, and the test still passes (it then
+/// proves less).
 #[test]
 fn every_lane_path_gives_the_same_bits() {
-    let run = |lanes: &str, args: &[&str]| {
-        let o = Command::new(WORKER)
-            .args(args)
-            .env("MBH_LANES", lanes)
-            .output()
-            .expect("run worker");
-        assert!(o.status.success(), "{lanes} {args:?}");
+    // MBH_LANES set to `lanes`, or removed for None.
+    let run_with = |lanes: Option<&str>, args: &[&str]| {
+        let mut c = Command::new(WORKER);
+        c.args(args);
+        match lanes {
+            Some(l) => c.env("MBH_LANES", l),
+            None => c.env_remove("MBH_LANES"),
+        };
+        let o = c.output().expect("run worker");
+        assert!(o.status.success(), "{lanes:?} {args:?}");
         o.stdout
     };
+    let run = |lanes: &str, args: &[&str]| run_with(Some(lanes), args);
     for (file, domain, method) in GOLDEN_CASES {
         let g = golden(file);
         for profile in ["corrected", "original"] {
@@ -265,20 +270,14 @@ fn every_lane_path_gives_the_same_bits() {
     }
     // Unset, the path is AVX2 where the CPU has it: AVX-512 is opt-in
     // (it measured slower, `docs/performance.md` section 6).
-    let o = Command::new(WORKER)
-        .args(bench_args)
-        .env_remove("MBH_LANES")
-        .output()
-        .expect("run worker");
-    assert!(o.status.success());
-    let default_path = lanes_of(o.stdout);
+    let default_path = lanes_of(run_with(None, &bench_args));
     let expected = if widest_path == "portable" {
         "portable"
     } else {
         "avx2"
     };
     assert_eq!(default_path, expected);
-    // A typo in the cap is an error, not silently the widest path.
+    // A typo in MBH_LANES is an error, not silently the default path.
     let o = Command::new(WORKER)
         .args(["fingerprint"])
         .env("MBH_LANES", "avx-512")

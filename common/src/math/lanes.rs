@@ -452,7 +452,8 @@ impl Path {
     /// path. Detected once and cached.
     ///
     /// Why AVX2 and not the widest path: measured side by side on every CPU
-    /// this project has run on, eight lanes never beat four. On the Intel
+    /// this project has run on, eight lanes were never clearly faster than
+    /// four. On the Intel
     /// Xeon of 2026-12-21 (Skylake-SP, family 6 model 85) AVX2 ran 1.06x
     /// to 1.18x as fast as AVX-512 in three domains and 0.98x to 1.08x in
     /// two rooms (`docs/performance.md` section 6, sixth round): the work
