@@ -18,7 +18,7 @@ use serde::{Deserialize, Serialize};
 use super::config::NeatConfig;
 use super::crossover::crossover;
 use super::mutate::{Draft, Innovations, ModuleMutation, mutate};
-use super::speciate::{Species, distance, round_half_even};
+use super::speciate::{Species, closer_than, round_half_even};
 
 /// What an evaluation tells evolution about one genome.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -196,7 +196,7 @@ impl Population {
         let ind = &self.individuals[i];
         search_order(&self.species, &ind.parent_species).find(|&k| {
             let rep = &self.individuals[index[&self.species[k].members[0]]].genome;
-            distance(&ind.genome, rep, cfg) < self.threshold
+            closer_than(&ind.genome, rep, cfg, self.threshold)
         })
     }
 

@@ -12,6 +12,29 @@ use super::config::NeatConfig;
 /// list runs out, the rest of the other (below the first's lowest id, so
 /// disjoint) is added in a single addition. Nothing is normalised.
 pub fn distance(a: &Genome, b: &Genome, cfg: &NeatConfig) -> f64 {
+    walk(a, b, cfg, f64::NAN)
+}
+
+/// `distance(a, b, cfg) < threshold`, stopping as soon as the partial sum
+/// reaches the threshold. Exact: every term is at least 0 (the coefficients
+/// are checked to be, here as well as in the config), and adding a
+/// non-negative number never lowers a sum under round-to-nearest, so once
+/// the sum is at or above the threshold the whole distance is too (or NaN,
+/// which is not below it either). Speciation compares most genomes with
+/// representatives they are far from, so most walks stop after a few genes
+/// (`docs/performance.md` section 3, fourth round).
+pub fn closer_than(a: &Genome, b: &Genome, cfg: &NeatConfig, threshold: f64) -> bool {
+    let monotone = cfg.excess_coefficient >= 0.0
+        && cfg.disjoint_coefficient >= 0.0
+        && cfg.weight_coefficient >= 0.0;
+    let stop = if monotone { threshold } else { f64::NAN };
+    walk(a, b, cfg, stop) < threshold
+}
+
+/// The distance's sum in its fixed order, returned early (the partial sum)
+/// once it is at or above `stop` (never, for NaN).
+#[inline(always)]
+fn walk(a: &Genome, b: &Genome, cfg: &NeatConfig, stop: f64) -> f64 {
     let (a, b) = (a.links(), b.links());
     let top = |l: &[common::genome::Link]| l.last().map_or(0, |x| x.innovation);
     let (top_a, top_b) = (top(a), top(b));
@@ -29,6 +52,9 @@ pub fn distance(a: &Genome, b: &Genome, cfg: &NeatConfig) -> f64 {
             (0, 0) => return d,
             (0, rest) | (rest, 0) => return d + rest as f64 * cfg.disjoint_coefficient,
             _ => {}
+        }
+        if d >= stop {
+            return d;
         }
         let (x, y) = (&a[i - 1], &b[j - 1]);
         if x.innovation == y.innovation {
@@ -130,6 +156,62 @@ mod tests {
                 .collect(),
         );
         assert_eq!(distance(&g, &m, &cfg), 2.0);
+    }
+
+    /// The early stop never changes an answer: `closer_than` is `distance <
+    /// threshold` on random pairs (shared, dropped and re-weighted genes,
+    /// excess on either side), at thresholds around the exact distance, at
+    /// infinite, NaN and negative thresholds, and with a negative
+    /// coefficient (where it must not stop early).
+    #[test]
+    fn closer_than_is_the_distance_below_the_threshold() {
+        let mut rng = common::rng::RunRng::new(21);
+        let base = common::sample::sample_genome(Domain::DualTask, Method::OneModule, 4, 12);
+        let variant = |rng: &mut common::rng::RunRng| {
+            let keep = rng.uniform().max(0.2);
+            let mut links = Vec::new();
+            for l in base.links() {
+                if rng.uniform() < keep {
+                    let weight = if rng.uniform() < 0.5 {
+                        l.weight
+                    } else {
+                        rng.uniform() * 6.0 - 3.0
+                    };
+                    links.push(Link { weight, ..*l });
+                }
+            }
+            with(&base, links)
+        };
+        let mut negative = NeatConfig::default();
+        negative.weight_coefficient = -0.1;
+        let (mut below, mut not_below) = (0, 0);
+        for _ in 0..2_000 {
+            let (a, b) = (variant(&mut rng), variant(&mut rng));
+            for cfg in [NeatConfig::default(), negative.clone()] {
+                let d = distance(&a, &b, &cfg);
+                for t in [
+                    d,
+                    d.next_up(),
+                    d.next_down(),
+                    d * rng.uniform(),
+                    d * (1.0 + rng.uniform()),
+                    rng.uniform() * 20.0,
+                    0.0,
+                    -0.0,
+                    -1.0,
+                    f64::INFINITY,
+                    f64::NAN,
+                ] {
+                    let want = d < t;
+                    assert_eq!(closer_than(&a, &b, &cfg, t), want, "d {d}, threshold {t}");
+                    if want { below += 1 } else { not_below += 1 }
+                }
+            }
+        }
+        assert!(
+            below > 5_000 && not_below > 5_000,
+            "{below} below, {not_below} not"
+        );
     }
 
     #[test]
