@@ -182,8 +182,10 @@ mod tests {
             }
             with(&base, links)
         };
-        let mut negative = NeatConfig::default();
-        negative.weight_coefficient = -0.1;
+        let negative = NeatConfig {
+            weight_coefficient: -0.1,
+            ..Default::default()
+        };
         let (mut below, mut not_below) = (0, 0);
         for _ in 0..2_000 {
             let (a, b) = (variant(&mut rng), variant(&mut rng));
