@@ -16,7 +16,7 @@ pub fn distance(a: &Genome, b: &Genome, cfg: &NeatConfig) -> f64 {
 }
 
 /// `distance(a, b, cfg) < threshold`, stopping as soon as the partial sum
-/// reaches the threshold. Exact: every term is at least 0 (the coefficients
+/// reaches the threshold, as the original does (`docs/spec/neat.md` 5.7). Exact: every term is at least 0 (the coefficients
 /// are checked to be, here as well as in the config), and adding a
 /// non-negative number never lowers a sum under round-to-nearest, so once
 /// the sum is at or above the threshold the whole distance is too (or NaN,
