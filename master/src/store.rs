@@ -758,8 +758,12 @@ impl Store {
             String,
             String,
         );
+        // Cached: `master status` and the live page list runs several times
+        // a second, and parsing this statement was 2% of the master's CPU
+        // under `scripts/master-cpu.sh` (the filter is one of a few fixed
+        // strings, so the cache holds one statement each).
         let mut stmt = conn
-            .prepare(&format!("{} {filter} ORDER BY id", Self::RUN_COLUMNS))
+            .prepare_cached(&format!("{} {filter} ORDER BY id", Self::RUN_COLUMNS))
             .map_err(self.err())?;
         let raw: Vec<Raw> = stmt
             .query_map([arg], |r| {
