@@ -467,8 +467,9 @@ impl From<WorkerResult> for v1::Result {
     }
 }
 
-/// The Work service's codec on the master's side: prost's encoder, and a
-/// decoder that reads each message from one contiguous slice. tonic hands
+/// The Work service's codec on the master's side: prost's encoding into a
+/// buffer reserved for the whole message, and a decoder that reads each
+/// message from one contiguous slice. tonic hands
 /// the decoder a whole message in one `BytesMut`; prost reading it through
 /// that buffer advances the `BytesMut` field by field (its bookkeeping was
 /// 2% of the master's instructions with real workers), a slice only moves
@@ -489,15 +490,38 @@ where
 {
     type Encode = T;
     type Decode = U;
-    type Encoder = tonic_prost::ProstEncoder<T>;
+    type Encoder = SizedEncoder<T>;
     type Decoder = SliceDecoder<U>;
 
     fn encoder(&mut self) -> Self::Encoder {
-        tonic_prost::ProstEncoder::new(tonic::codec::BufferSettings::default())
+        SizedEncoder(std::marker::PhantomData)
     }
 
     fn decoder(&mut self) -> Self::Decoder {
         SliceDecoder(std::marker::PhantomData)
+    }
+}
+
+/// [`SliceCodec`]'s encoder: prost's encoding, after reserving the
+/// message's length. tonic's buffer starts at 8 KiB, and a lease (up to
+/// 128 genomes, tens of KiB) written field by field into it grew it by
+/// doubling, copying what was written at each step: those copies were the
+/// largest `memcpy` caller in the master with real workers.
+#[derive(Debug, Clone, Copy)]
+pub struct SizedEncoder<T>(std::marker::PhantomData<T>);
+
+impl<T: Message> tonic::codec::Encoder for SizedEncoder<T> {
+    type Item = T;
+    type Error = tonic::Status;
+
+    fn encode(
+        &mut self,
+        item: T,
+        buf: &mut tonic::codec::EncodeBuf<'_>,
+    ) -> Result<(), tonic::Status> {
+        buf.reserve(item.encoded_len());
+        item.encode(buf)
+            .map_err(|e| tonic::Status::internal(e.to_string()))
     }
 }
 
