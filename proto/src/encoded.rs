@@ -469,11 +469,11 @@ impl From<WorkerResult> for v1::Result {
 
 /// The Work service's codec on the master's side: prost's encoding into a
 /// buffer reserved for the whole message, and a decoder that reads each
-/// message from one contiguous slice. tonic hands
-/// the decoder a whole message in one `BytesMut`; prost reading it through
-/// that buffer advances the `BytesMut` field by field (its bookkeeping was
-/// 2% of the master's instructions with real workers), a slice only moves
-/// a pointer. Errors are tonic-prost's: INTERNAL with prost's message.
+/// message from one contiguous slice. tonic hands the decoder a whole
+/// message in one `BytesMut`; prost reading it through that buffer
+/// advances the `BytesMut` field by field (its bookkeeping was 2% of the
+/// master's instructions with real workers), a slice only moves a
+/// pointer. Errors are tonic-prost's: INTERNAL with prost's message.
 #[derive(Debug, Clone, Copy)]
 pub struct SliceCodec<T, U>(std::marker::PhantomData<(T, U)>);
 
@@ -505,8 +505,9 @@ where
 /// [`SliceCodec`]'s encoder: prost's encoding, after reserving the
 /// message's length. tonic's buffer starts at 8 KiB, and a lease (up to
 /// 128 genomes, tens of KiB) written field by field into it grew it by
-/// doubling, copying what was written at each step: those copies were the
-/// largest `memcpy` caller in the master with real workers.
+/// doubling, copying what was written at each step (about 1% of the
+/// master's instructions with real workers, `docs/performance.md` section
+/// 3, fourth round).
 #[derive(Debug, Clone, Copy)]
 pub struct SizedEncoder<T>(std::marker::PhantomData<T>);
 

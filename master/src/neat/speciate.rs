@@ -16,12 +16,12 @@ pub fn distance(a: &Genome, b: &Genome, cfg: &NeatConfig) -> f64 {
 }
 
 /// `distance(a, b, cfg) < threshold`, stopping as soon as the partial sum
-/// reaches the threshold, as the original does (`docs/spec/neat.md` 5.7). Exact: every term is at least 0 (the coefficients
-/// are checked to be, here as well as in the config), and adding a
-/// non-negative number never lowers a sum under round-to-nearest, so once
-/// the sum is at or above the threshold the whole distance is too (or NaN,
-/// which is not below it either). Speciation compares most genomes with
-/// representatives they are far from, so most walks stop after a few genes
+/// reaches the threshold, as the original does (`docs/spec/neat.md` 5.7).
+/// Exact: every term is at least 0 (the coefficients are checked to be,
+/// here as well as in the config), and adding a non-negative number never
+/// lowers a sum under round-to-nearest, so once the sum is at or above the
+/// threshold the whole distance is too (or NaN, which is not below it
+/// either). It saved about 30% of the walk's instructions on the dual task
 /// (`docs/performance.md` section 3, fourth round).
 pub fn closer_than(a: &Genome, b: &Genome, cfg: &NeatConfig, threshold: f64) -> bool {
     let monotone = cfg.excess_coefficient >= 0.0
