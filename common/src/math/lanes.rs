@@ -453,12 +453,11 @@ impl Path {
     ///
     /// Why AVX2 and not the widest path: measured side by side on every CPU
     /// this project has run on, eight lanes were never clearly faster than
-    /// four. On the Intel
-    /// Xeon of 2026-12-21 (Skylake-SP, family 6 model 85) AVX2 ran 1.06x
-    /// to 1.18x as fast as AVX-512 in three domains and 0.98x to 1.08x in
-    /// two rooms (`docs/performance.md` section 6, sixth round): the work
-    /// is short dependent chains, and 512-bit arithmetic lowers that
-    /// core's clock.
+    /// four. On the Intel Xeon of 2026-12-21 (Skylake-SP, family 6 model
+    /// 85) AVX2 ran 1.06x to 1.18x as fast as AVX-512 in three domains and
+    /// 0.98x to 1.08x in two rooms (`docs/performance.md` section 6, sixth
+    /// round): the work is short dependent chains, and 512-bit arithmetic
+    /// lowers that core's clock.
     #[inline(always)]
     pub fn detect_arithmetic() -> Path {
         match DETECTED.load(Ordering::Relaxed) {
@@ -502,6 +501,12 @@ impl Path {
         }
     }
 
+    /// The CPU's path, narrowed to what [`PATH_ENV`] asks for, or to
+    /// `default` when it is unset.
+    fn chosen(default: Path) -> Path {
+        Path::hardware().narrower(Path::env_choice().unwrap_or(default))
+    }
+
     /// The path [`PATH_ENV`] asks for, if it is set (start-up's check has
     /// refused any other value; one that slips past counts as unset).
     fn env_choice() -> Option<Path> {
@@ -515,7 +520,7 @@ impl Path {
 
     #[cold]
     fn detect_slow() -> Path {
-        let path = Path::hardware().narrower(Path::env_choice().unwrap_or(Path::Avx2));
+        let path = Path::chosen(Path::Avx2);
         DETECTED.store(path.rank(), Ordering::Relaxed);
         path
     }
@@ -533,9 +538,8 @@ impl Path {
     /// AVX-512 included where the CPU has it, though only [`PATH_ENV`]
     /// selects it for evaluation; `avx2` or `portable` there narrows the list.
     pub fn available_arithmetic() -> Vec<Path> {
-        let widest = Path::hardware().narrower(Path::env_choice().unwrap_or(Path::Avx512));
         let mut out = Vec::new();
-        match widest {
+        match Path::chosen(Path::Avx512) {
             Path::Avx512 => out.extend([Path::Avx512, Path::Avx2]),
             Path::Avx2 => out.push(Path::Avx2),
             Path::Portable => {}
