@@ -16,6 +16,7 @@ use std::path::Path;
 use std::sync::Mutex;
 
 use rusqlite::{Connection, OptionalExtension, params};
+use rustc_hash::FxHashMap;
 
 use crate::experiment::RunPlan;
 use crate::run::{GenerationRecord, GenerationStats, RunState, SpeciesSize};
@@ -114,6 +115,12 @@ pub type StoredChampion = (u32, String, Vec<Vec<u64>>);
 pub struct Store {
     conn: Mutex<Connection>,
     path: String,
+    /// Each listed run's plan as parsed, with the text it was parsed from: a
+    /// run's plan never changes once stored, and `master status` and the
+    /// live page list every run several times a second (parsing the plans
+    /// was most of a listing's cost). A row whose text differs from the
+    /// cached one is parsed again, so the cache can never serve a stale plan.
+    plans: Mutex<FxHashMap<u64, (String, RunPlan)>>,
     /// Fault injection for the crash tests (`MBH_FAULT_CHECKPOINT_DELAY_MS`):
     /// how long each step's transaction stays open before its commit, so
     /// that a test can SIGKILL the master in the middle of a write. Unset in
@@ -346,6 +353,7 @@ impl Store {
         let store = Store {
             conn: Mutex::new(conn),
             path: shown,
+            plans: Mutex::new(FxHashMap::default()),
             fault_checkpoint_delay: delay(FAULT_CHECKPOINT_DELAY_ENV),
             fault_snapshot_delay: delay(FAULT_SNAPSHOT_DELAY_ENV),
         };
@@ -448,7 +456,8 @@ impl Store {
     /// Whether any worker was ever quarantined (released or not).
     pub fn any_quarantine(&self) -> Result<bool, StoreError> {
         let conn = self.conn.lock().expect("store lock");
-        conn.query_row("SELECT EXISTS (SELECT 1 FROM quarantine)", [], |r| r.get(0))
+        conn.prepare_cached("SELECT EXISTS (SELECT 1 FROM quarantine)")
+            .and_then(|mut q| q.query_row([], |r| r.get(0)))
             .map_err(self.err())
     }
 
@@ -787,11 +796,7 @@ impl Store {
             .map(
                 |(id, exp, plan, state, generation, best, evals, reason, code, fp)| {
                     let id = id as u64;
-                    let plan = serde_json::from_str(&plan).map_err(|e| StoreError::Data {
-                        what: "plan",
-                        run: id,
-                        detail: e.to_string(),
-                    })?;
+                    let plan = self.plan(id, plan)?;
                     Ok(RunRow {
                         id,
                         experiment_id: exp as u64,
@@ -824,6 +829,23 @@ impl Store {
             "WHERE (?1 IS NULL OR experiment_id = ?1)",
             experiment.map(|e| e as i64),
         )
+    }
+
+    /// Run `id`'s plan from its stored `text`, parsed once per text.
+    fn plan(&self, id: u64, text: String) -> Result<RunPlan, StoreError> {
+        let mut plans = self.plans.lock().expect("plan cache lock");
+        if let Some((cached, plan)) = plans.get(&id)
+            && *cached == text
+        {
+            return Ok(plan.clone());
+        }
+        let plan: RunPlan = serde_json::from_str(&text).map_err(|e| StoreError::Data {
+            what: "plan",
+            run: id,
+            detail: e.to_string(),
+        })?;
+        plans.insert(id, (text, plan.clone()));
+        Ok(plan)
     }
 
     /// One run.

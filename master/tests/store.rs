@@ -205,3 +205,34 @@ fn a_quarantined_workers_steps_are_listed_and_stay_listed_after_its_release() {
     assert_eq!(again[0].generations, [0, 2, 4, 6]);
     assert_eq!(again[0].evaluations, 40);
 }
+
+/// The store parses each run's plan once and serves it from memory after,
+/// but a row whose plan text changed (another process, a hand edit) is read
+/// again: never a stale plan, and a damaged one is still refused.
+#[test]
+fn a_listed_runs_plan_is_parsed_again_when_its_text_changes() {
+    let dir = tempfile::tempdir().unwrap();
+    let (path, _) = evolve_into(dir.path());
+    let store = Store::open_existing(&path).unwrap();
+    let first = store.runs(None).unwrap();
+    assert_eq!(store.runs(None).unwrap(), first, "a second listing");
+    assert_eq!(store.run(first[0].id).unwrap(), first[0]);
+    let mut plan = first[0].plan.clone();
+    plan.generations += 7;
+    let conn = rusqlite::Connection::open(&path).unwrap();
+    conn.execute(
+        "UPDATE runs SET plan = ?1 WHERE id = ?2",
+        rusqlite::params![serde_json::to_string(&plan).unwrap(), first[0].id as i64],
+    )
+    .unwrap();
+    let again = store.runs(None).unwrap();
+    assert_eq!(again[0].plan, plan, "the changed plan, not the cached one");
+    assert_eq!(store.run(first[0].id).unwrap().plan, plan);
+    conn.execute(
+        "UPDATE runs SET plan = '{\"domain\":' WHERE id = ?1",
+        [first[0].id as i64],
+    )
+    .unwrap();
+    let err = store.runs(None).unwrap_err().to_string();
+    assert!(err.contains("plan"), "{err}");
+}

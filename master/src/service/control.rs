@@ -59,7 +59,11 @@ fn need_id(id: u64, field: &str) -> Result<u64, Status> {
 }
 
 impl ControlService {
-    fn status(&self, row: &RunRow) -> Result<v1::RunStatus, Status> {
+    /// The wire status of a run; `quarantine` is [`Store::any_quarantine`]'s
+    /// answer, asked once per listing rather than once per run.
+    ///
+    /// [`Store::any_quarantine`]: crate::store::Store::any_quarantine
+    fn status(&self, row: &RunRow, quarantine: bool) -> Result<v1::RunStatus, Status> {
         let (workers_busy, paused) = {
             let s = self.master.sched.lock().expect("scheduler lock");
             (
@@ -84,7 +88,7 @@ impl ControlService {
             });
         let store = &self.master.store;
         // No quarantine ever (the usual case): no query per run.
-        let suspects = if store.any_quarantine().map_err(store_status)? {
+        let suspects = if quarantine {
             store.suspects(row.id).map_err(store_status)?
         } else {
             Vec::new()
@@ -96,6 +100,12 @@ impl ControlService {
             suspects,
         };
         Ok(run_status_to_wire(row, live))
+    }
+
+    /// The wire status of run `id`.
+    fn single_status(&self, id: u64) -> Result<v1::RunStatus, Status> {
+        let quarantine = self.master.store.any_quarantine().map_err(store_status)?;
+        self.status(&self.run_row(id)?, quarantine)
     }
 
     fn run_row(&self, id: u64) -> Result<RunRow, Status> {
@@ -202,17 +212,17 @@ impl v1::control_server::Control for ControlService {
             .then(|| run_state_from_wire(r.state, "state"))
             .transpose()
             .map_err(|e| Status::invalid_argument(e.to_string()))?;
-        let rows = self
-            .master
-            .store
+        let store = &self.master.store;
+        let rows = store
             .runs((r.experiment_id != 0).then_some(r.experiment_id))
             .map_err(store_status)?;
+        let quarantine = store.any_quarantine().map_err(store_status)?;
         let runs = rows
             .iter()
             .filter(|x| domain.is_none_or(|d| x.plan.domain == d))
             .filter(|x| method.is_none_or(|m| x.plan.method == m))
             .filter(|x| state.is_none_or(|s| x.state == s))
-            .map(|x| self.status(x))
+            .map(|x| self.status(x, quarantine))
             .collect::<Result<_, _>>()?;
         Ok(Response::new(v1::ListRunsResponse { runs }))
     }
@@ -222,7 +232,7 @@ impl v1::control_server::Control for ControlService {
         req: Request<v1::GetRunRequest>,
     ) -> Result<Response<v1::RunStatus>, Status> {
         let id = need_id(req.get_ref().run_id, "run_id")?;
-        Ok(Response::new(self.status(&self.run_row(id)?)?))
+        Ok(Response::new(self.single_status(id)?))
     }
 
     type WatchRunStream = SummaryStream;
@@ -333,7 +343,7 @@ impl v1::control_server::Control for ControlService {
             )));
         }
         self.cancel(&row)?;
-        Ok(Response::new(self.status(&self.run_row(id)?)?))
+        Ok(Response::new(self.single_status(id)?))
     }
 
     async fn resume_run(
@@ -368,7 +378,7 @@ impl v1::control_server::Control for ControlService {
             }
         }
         self.master.pump();
-        Ok(Response::new(self.status(&self.run_row(id)?)?))
+        Ok(Response::new(self.single_status(id)?))
     }
 
     async fn cancel_experiment(
