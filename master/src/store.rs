@@ -104,7 +104,9 @@ pub struct RunRow {
     pub code_version: String,
     /// Evaluation fingerprint it runs under.
     pub fingerprint: String,
-    /// The latest generation's summary, if any.
+    /// The latest generation's summary, if any, without its species sizes
+    /// (empty here; [`Store::generations`] reads them): a listing shows
+    /// none, and parsing them was a fifth of a listed run's cost.
     pub last: Option<GenerationStats>,
 }
 
@@ -857,12 +859,15 @@ impl Store {
     }
 
     fn last_generation(conn: &Connection, run: u64) -> rusqlite::Result<Option<GenerationStats>> {
-        // Cached: a status query asks this once per run (960 for the paper's grid).
-        conn.prepare_cached(&format!(
-            "{GENERATION_COLUMNS} WHERE run_id = ?1 ORDER BY generation DESC LIMIT 1"
-        ))?
-        .query_row([run as i64], generation_row)
-        .optional()
+        // Cached: a status query asks this once per run (960 for the paper's
+        // grid). The species sizes read as '' (see `RunRow::last`).
+        const LAST: &str = "SELECT generation, champion_fitness, best_fitness, mean_fitness,
+            species, champion_modules, champion_brains_used, evaluations, champion_neurons,
+            champion_links, '' FROM generations
+            WHERE run_id = ?1 ORDER BY generation DESC LIMIT 1";
+        conn.prepare_cached(LAST)?
+            .query_row([run as i64], generation_row)
+            .optional()
     }
 
     /// A run's generation summaries from `from` (inclusive), in order.

@@ -208,7 +208,8 @@ fn a_quarantined_workers_steps_are_listed_and_stay_listed_after_its_release() {
 
 /// The store parses each run's plan once and serves it from memory after,
 /// but a row whose plan text changed (another process, a hand edit) is read
-/// again: never a stale plan, and a damaged one is still refused.
+/// again: never a stale plan, and a damaged one is still refused. A listed
+/// run's latest summary is its last generation row without species sizes.
 #[test]
 fn a_listed_runs_plan_is_parsed_again_when_its_text_changes() {
     let dir = tempfile::tempdir().unwrap();
@@ -216,6 +217,11 @@ fn a_listed_runs_plan_is_parsed_again_when_its_text_changes() {
     let store = Store::open_existing(&path).unwrap();
     let first = store.runs(None).unwrap();
     assert_eq!(store.runs(None).unwrap(), first, "a second listing");
+    // The listing's latest summary is the last stored row, less its species sizes.
+    let mut last = store.generations(first[0].id, 0).unwrap().pop().unwrap();
+    assert!(!last.species_sizes.is_empty());
+    last.species_sizes.clear();
+    assert_eq!(first[0].last.as_ref(), Some(&last));
     assert_eq!(store.run(first[0].id).unwrap(), first[0]);
     let mut plan = first[0].plan.clone();
     plan.generations += 7;
