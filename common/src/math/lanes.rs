@@ -186,16 +186,21 @@ fn exp_f32_kernel<V: Simd>(x: V) -> (V, V::M) {
 /// of `V::W`; the rest are left 0), bit for bit the scalar call.
 #[inline(always)]
 fn exp_f32_v<V: Simd, const N: usize>(x: &[f32; N], n: usize) -> [f32; N] {
+    const { assert!(N <= 32, "one bit per lane in a u32") };
     let mut out = [0.0f32; N];
+    // The undecided lanes of every vector first, their scalar calls after:
+    // with no call inside it, the loop keeps the kernel's constants in
+    // registers instead of loading them again for every vector.
+    let mut bad = 0u32;
     for c in (0..n.min(N)).step_by(V::W) {
         let (v, ok) = exp_f32_kernel(V::load_f32(&x[c..]));
         v.store_f32(&mut out[c..]);
-        let mut bad = undecided::<V>(ok, V::W);
-        while bad != 0 {
-            let i = c + bad.trailing_zeros() as usize;
-            out[i] = super::exp(x[i] as f64) as f32;
-            bad &= bad - 1;
-        }
+        bad |= undecided::<V>(ok, V::W) << c;
+    }
+    while bad != 0 {
+        let i = bad.trailing_zeros() as usize;
+        out[i] = super::exp(x[i] as f64) as f32;
+        bad &= bad - 1;
     }
     out
 }
@@ -257,16 +262,19 @@ fn exp_kernel<V: Simd>(x: V) -> (V, V::M) {
 /// bit [`super::exp`].
 #[inline(always)]
 fn exp_v<V: Simd, const N: usize>(x: &[f64; N], n: usize) -> [f64; N] {
+    const { assert!(N <= 32, "one bit per lane in a u32") };
     let mut out = [0.0f64; N];
+    // As in `exp_f32_v`: the scalar calls after the loop.
+    let mut bad = 0u32;
     for c in (0..n.min(N)).step_by(V::W) {
         let (v, ok) = exp_kernel(V::load(&x[c..]));
         v.store(&mut out[c..]);
-        let mut bad = undecided::<V>(ok, V::W);
-        while bad != 0 {
-            let i = c + bad.trailing_zeros() as usize;
-            out[i] = super::exp(x[i]);
-            bad &= bad - 1;
-        }
+        bad |= undecided::<V>(ok, V::W) << c;
+    }
+    while bad != 0 {
+        let i = bad.trailing_zeros() as usize;
+        out[i] = super::exp(x[i]);
+        bad &= bad - 1;
     }
     out
 }
@@ -680,16 +688,19 @@ pub fn sin_wide<const W: usize, const N: usize>(x: &[f64; N], n: usize) -> [f64;
 /// `sin(x)` of the first `n` of `N` arguments (`N` a multiple of `V::W`).
 #[inline(always)]
 fn sin_v<V: Simd, const N: usize>(x: &[f64; N], n: usize) -> [f64; N] {
+    const { assert!(N <= 32, "one bit per lane in a u32") };
     let mut out = [0.0f64; N];
+    // As in `exp_f32_v`: the scalar calls after the loop.
+    let mut bad = 0u32;
     for c in (0..n.min(N)).step_by(V::W) {
         let (s, _, ok) = sin_cos_kernel(V::load(&x[c..]));
         s.store(&mut out[c..]);
-        let mut bad = undecided::<V>(ok, V::W);
-        while bad != 0 {
-            let i = c + bad.trailing_zeros() as usize;
-            out[i] = super::sin(x[i]);
-            bad &= bad - 1;
-        }
+        bad |= undecided::<V>(ok, V::W) << c;
+    }
+    while bad != 0 {
+        let i = bad.trailing_zeros() as usize;
+        out[i] = super::sin(x[i]);
+        bad &= bad - 1;
     }
     out
 }
