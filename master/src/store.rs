@@ -106,7 +106,7 @@ pub struct RunRow {
     pub fingerprint: String,
     /// The latest generation's summary, if any, without its species sizes
     /// (empty here; [`Store::generations`] reads them): a listing shows
-    /// none, and parsing them was a fifth of a listed run's cost.
+    /// none, and parsing them cost about 6,000 instructions per listed run.
     pub last: Option<GenerationStats>,
 }
 
@@ -120,7 +120,7 @@ pub struct Store {
     /// Each listed run's plan as parsed, with the text it was parsed from: a
     /// run's plan never changes once stored, and `master status` and the
     /// live page list every run several times a second (parsing the plans
-    /// was most of a listing's cost). A row whose text differs from the
+    /// was about a third of a listing's cost). A row whose text differs from the
     /// cached one is parsed again, so the cache can never serve a stale plan.
     plans: Mutex<FxHashMap<u64, (String, RunPlan)>>,
     /// Fault injection for the crash tests (`MBH_FAULT_CHECKPOINT_DELAY_MS`):
