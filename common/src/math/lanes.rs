@@ -118,6 +118,16 @@ fn undecided<V: Simd>(m: V::M, n: usize) -> u32 {
     !V::mask_bits(m) & ((1u32 << n) - 1)
 }
 
+/// `f(i)` for each set bit i of `bad`, lowest first: the scalar call for
+/// each lane a kernel left undecided.
+#[inline(always)]
+fn each_lane(mut bad: u32, mut f: impl FnMut(usize)) {
+    while bad != 0 {
+        f(bad.trailing_zeros() as usize);
+        bad &= bad - 1;
+    }
+}
+
 // ---------------------------------------------------------------- exp, f32 result
 
 /// The f32 kernel clamps its argument to [-110, 100]; past 100,
@@ -197,11 +207,7 @@ fn exp_f32_v<V: Simd, const N: usize>(x: &[f32; N], n: usize) -> [f32; N] {
         v.store_f32(&mut out[c..]);
         bad |= undecided::<V>(ok, V::W) << c;
     }
-    while bad != 0 {
-        let i = bad.trailing_zeros() as usize;
-        out[i] = super::exp(x[i] as f64) as f32;
-        bad &= bad - 1;
-    }
+    each_lane(bad, |i| out[i] = super::exp(x[i] as f64) as f32);
     out
 }
 
@@ -271,11 +277,7 @@ fn exp_v<V: Simd, const N: usize>(x: &[f64; N], n: usize) -> [f64; N] {
         v.store(&mut out[c..]);
         bad |= undecided::<V>(ok, V::W) << c;
     }
-    while bad != 0 {
-        let i = bad.trailing_zeros() as usize;
-        out[i] = super::exp(x[i]);
-        bad &= bad - 1;
-    }
+    each_lane(bad, |i| out[i] = super::exp(x[i]));
     out
 }
 
@@ -392,12 +394,7 @@ fn sin_cos_v<V: Simd>(x: &[f64], n: usize, out: &mut [(f64, f64)]) {
     for (i, o) in out[..n].iter_mut().enumerate() {
         *o = (sa[i], ca[i]);
     }
-    let mut bad = undecided::<V>(ok, n);
-    while bad != 0 {
-        let i = bad.trailing_zeros() as usize;
-        out[i] = super::sin_cos(x[i]);
-        bad &= bad - 1;
-    }
+    each_lane(undecided::<V>(ok, n), |i| out[i] = super::sin_cos(x[i]));
 }
 
 // ---------------------------------------------------------------- dispatch
@@ -697,11 +694,7 @@ fn sin_v<V: Simd, const N: usize>(x: &[f64; N], n: usize) -> [f64; N] {
         s.store(&mut out[c..]);
         bad |= undecided::<V>(ok, V::W) << c;
     }
-    while bad != 0 {
-        let i = bad.trailing_zeros() as usize;
-        out[i] = super::sin(x[i]);
-        bad &= bad - 1;
-    }
+    each_lane(bad, |i| out[i] = super::sin(x[i]));
     out
 }
 
