@@ -120,8 +120,9 @@ pub struct Store {
     /// Each listed run's plan as parsed, with the text it was parsed from: a
     /// run's plan never changes once stored, and `master status` and the
     /// live page list every run several times a second (parsing the plans
-    /// was about a third of a listing's cost). A row whose text differs from the
-    /// cached one is parsed again, so the cache can never serve a stale plan.
+    /// was about a third of a listing's cost). A row whose text differs
+    /// from the cached one is parsed again, so the cache can never serve a
+    /// stale plan.
     plans: Mutex<FxHashMap<u64, (String, RunPlan)>>,
     /// Fault injection for the crash tests (`MBH_FAULT_CHECKPOINT_DELAY_MS`):
     /// how long each step's transaction stays open before its commit, so
