@@ -11,8 +11,8 @@
 
 use std::collections::HashMap;
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::{Arc, Mutex, mpsc as std_mpsc};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex, PoisonError, mpsc as std_mpsc};
 use std::time::{Duration, Instant};
 
 use common::evaluate::evaluate;
@@ -93,11 +93,59 @@ pub enum ConnectError {
     },
 }
 
-/// One genome to evaluate.
-struct Job {
+/// One lease in the pool: the evaluation threads fill its results, and the
+/// thread that finishes its last genome hands it to the async side.
+///
+/// Why once per lease and not once per genome: every message into the
+/// runtime wakes a parked tokio thread, two context switches and a futex
+/// call. Measured on a 2-vCPU VM (AMD EPYC, `master run --local-workers 1
+/// --slots 1`, dual task 1M, perf samples of generations 5 to 45): about 30
+/// us of CPU per genome went to those wake-ups, a seventh of the whole
+/// process, while a lease holds up to `SchedulerConfig::max_batch` genomes.
+///
+/// Lease ids are a master's: one restarted from its database numbers its
+/// leases from 1 again (a CI run once saw a worker panic on "index 37, len
+/// 1" when results were matched by id). So each job holds its own lease,
+/// a finished lease is matched to the session's table by identity
+/// ([`Arc::ptr_eq`]) as well as by id, and a job of an earlier session, or
+/// of a lease the master revoked, is skipped unevaluated.
+struct PoolLease {
     /// The session that queued it (see [`Pool::begin_session`]).
     session: u64,
-    lease: u64,
+    id: u64,
+    /// Set when the master revokes the lease: its queued genomes are skipped.
+    revoked: AtomicBool,
+    /// Genomes not evaluated yet.
+    left: AtomicUsize,
+    /// Evaluation time summed over its genomes.
+    micros: AtomicU64,
+    /// Each genome's evaluation, or why it could not be read.
+    results: Mutex<Vec<Option<Result<v1::Evaluation, String>>>>,
+}
+
+impl PoolLease {
+    fn new(session: u64, id: u64, n: usize) -> PoolLease {
+        PoolLease {
+            session,
+            id,
+            revoked: AtomicBool::new(false),
+            left: AtomicUsize::new(n),
+            micros: AtomicU64::new(0),
+            results: Mutex::new(vec![None; n]),
+        }
+    }
+
+    /// The results, taken out (each genome's once the lease is finished).
+    fn take_results(&self) -> Vec<Option<Result<v1::Evaluation, String>>> {
+        // A poisoned lock only means an evaluation thread panicked
+        // elsewhere; the vector itself is whole.
+        std::mem::take(&mut *self.results.lock().unwrap_or_else(PoisonError::into_inner))
+    }
+}
+
+/// One genome to evaluate.
+struct Job {
+    lease: Arc<PoolLease>,
     index: usize,
     genome: v1::Genome,
     domain: common::Domain,
@@ -105,32 +153,15 @@ struct Job {
     profile: common::ProfileKind,
 }
 
-/// One finished genome.
-struct Done {
-    /// The session whose lease it belongs to.
-    session: u64,
-    lease: u64,
-    index: usize,
-    outcome: Result<v1::Evaluation, String>,
-    micros: u64,
-}
-
-/// Evaluation threads fed from a channel; results come back to the async side.
-///
-/// Lease ids are a master's: one restarted from its database numbers its
-/// leases from 1 again, so a genome queued in an earlier session could
-/// finish under the id of a different lease of the new one, at an index it
-/// may not have (a CI run saw a worker panic on "index 37, len 1") or over
-/// another genome's result. Each job and result therefore carries its
-/// session, a result of an earlier session is dropped, and a job of an
-/// earlier session still queued is skipped unevaluated.
+/// Evaluation threads fed from a channel; each finished lease comes back
+/// to the async side once (see [`PoolLease`]).
 struct Pool {
     jobs: std_mpsc::Sender<Job>,
     session: Arc<AtomicU64>,
 }
 
 impl Pool {
-    fn new(slots: usize, done: mpsc::UnboundedSender<Done>) -> Pool {
+    fn new(slots: usize, done: mpsc::UnboundedSender<Arc<PoolLease>>) -> Pool {
         let (tx, rx) = std_mpsc::channel::<Job>();
         let rx = Arc::new(Mutex::new(rx));
         let session = Arc::new(AtomicU64::new(0));
@@ -146,7 +177,10 @@ impl Pool {
                             Ok(Ok(job)) => job,
                             _ => return,
                         };
-                        if job.session != current.load(Ordering::Acquire) {
+                        let lease = &job.lease;
+                        if lease.session != current.load(Ordering::Acquire)
+                            || lease.revoked.load(Ordering::Acquire)
+                        {
                             continue;
                         }
                         let t = Instant::now();
@@ -162,15 +196,19 @@ impl Pool {
                         })
                         .map(|e| proto::evaluation_to_wire(&e));
                         let micros = t.elapsed().as_micros() as u64;
-                        if done
-                            .send(Done {
-                                session: job.session,
-                                lease: job.lease,
-                                index: job.index,
-                                outcome,
-                                micros,
-                            })
-                            .is_err()
+                        if let Some(slot) = lease
+                            .results
+                            .lock()
+                            .unwrap_or_else(PoisonError::into_inner)
+                            .get_mut(job.index)
+                        {
+                            *slot = Some(outcome);
+                        }
+                        lease.micros.fetch_add(micros, Ordering::Relaxed);
+                        // AcqRel: the thread that finishes the lease sees
+                        // every other thread's result and time.
+                        if lease.left.fetch_sub(1, Ordering::AcqRel) == 1
+                            && done.send(Arc::clone(lease)).is_err()
                         {
                             return;
                         }
@@ -191,10 +229,21 @@ struct LeaseWork {
     attempt: u32,
     run: u64,
     generation: u32,
-    results: Vec<Option<v1::Evaluation>>,
-    left: usize,
-    micros: u64,
-    failed: Option<String>,
+    pool: Arc<PoolLease>,
+}
+
+/// A session's leases. When the session ends they are revoked: the master
+/// requeues a lost worker's leases, and this worker never sends a result
+/// of an earlier session, so their queued genomes are skipped rather than
+/// evaluated for nothing while it reconnects.
+struct Held(HashMap<u64, LeaseWork>);
+
+impl Drop for Held {
+    fn drop(&mut self) {
+        for work in self.0.values() {
+            work.pool.revoked.store(true, Ordering::Release);
+        }
+    }
 }
 
 enum Ended {
@@ -280,7 +329,7 @@ async fn session(
     target: &Target,
     fingerprint: &str,
     pool: &Pool,
-    done_rx: &mut mpsc::UnboundedReceiver<Done>,
+    done_rx: &mut mpsc::UnboundedReceiver<Arc<PoolLease>>,
     shutdown: &mut watch::Receiver<bool>,
 ) -> Result<Ended, Refusal> {
     let ch = target
@@ -331,7 +380,8 @@ async fn session(
     let mut heartbeat = tokio::time::interval(Duration::from_millis(
         welcome.heartbeat_ms.clamp(100, 60_000) as u64,
     ));
-    let mut leases: HashMap<u64, LeaseWork> = HashMap::new();
+    let mut held = Held(HashMap::new());
+    let leases = &mut held.0;
     let flip: Option<u64> = std::env::var(FAULT_FLIP_FITNESS_ENV)
         .ok()
         .and_then(|v| v.parse().ok())
@@ -362,7 +412,7 @@ async fn session(
                         if draining {
                             continue;
                         }
-                        match accept(a, pool, epoch, &mut leases) {
+                        match accept(a, pool, epoch, leases) {
                             Ok(Some(answer)) => {
                                 if out_tx.send(answer).await.is_err() {
                                     return Ok(Ended::Lost("the stream to the master closed".into()));
@@ -373,7 +423,9 @@ async fn session(
                         }
                     }
                     Some(v1::master_message::Body::Revoke(r)) => {
-                        leases.remove(&r.lease_id);
+                        if let Some(work) = leases.remove(&r.lease_id) {
+                            work.pool.revoked.store(true, Ordering::Release);
+                        }
                     }
                     Some(v1::master_message::Body::Drain(d)) => {
                         tracing::info!(reason = %d.reason, "master asked to drain");
@@ -389,26 +441,20 @@ async fn session(
                 }
                 None => return Ok(Ended::Lost("the master closed the stream".into())),
             },
-            Some(d) = done_rx.recv() => {
-                let lease = d.lease;
-                if !record(&mut leases, epoch, d) {
+            Some(finished) = done_rx.recv() => {
+                let Some(work) = take_finished(leases, epoch, &finished) else {
                     continue;
-                }
-                let mut work = leases.remove(&lease).expect("present");
-                let body = match work.failed.take() {
-                    Some(reason) => v1::worker_message::Body::Reject(v1::Reject { lease_id: lease, attempt: work.attempt, reason }),
-                    None => {
-                        let mut evaluations: Vec<v1::GenomeResult> = std::mem::take(&mut work.results)
-                            .into_iter()
-                            .enumerate()
-                            .map(|(i, e)| v1::GenomeResult { index: i as u32, evaluation: e })
-                            .collect();
+                };
+                let lease = finished.id;
+                let body = match answer(&finished) {
+                    Err(reason) => v1::worker_message::Body::Reject(v1::Reject { lease_id: lease, attempt: work.attempt, reason }),
+                    Ok(mut evaluations) => {
                         fault(flip, &work, lease, &mut evaluations);
                         v1::worker_message::Body::Result(v1::Result {
                             lease_id: lease,
                             attempt: work.attempt,
                             evaluations,
-                            busy_micros: work.micros,
+                            busy_micros: finished.micros.load(Ordering::Acquire),
                         })
                     }
                 };
@@ -431,29 +477,39 @@ async fn session(
     }
 }
 
-/// Records a finished genome in its lease; true when that completes the
-/// lease. A result of an earlier session, of a lease no longer held
-/// (revoked), or at an index the lease does not have, changes nothing.
-fn record(leases: &mut HashMap<u64, LeaseWork>, session: u64, d: Done) -> bool {
-    if d.session != session {
-        return false;
+/// Takes a finished lease out of the session's table. None for a lease of
+/// an earlier session, or one no longer held (revoked), even when a lease
+/// of this session has the same id.
+fn take_finished(
+    leases: &mut HashMap<u64, LeaseWork>,
+    session: u64,
+    finished: &Arc<PoolLease>,
+) -> Option<LeaseWork> {
+    if finished.session != session {
+        return None;
     }
-    let Some(work) = leases.get_mut(&d.lease) else {
-        return false;
-    };
-    let Some(slot) = work.results.get_mut(d.index) else {
-        return false;
-    };
-    if slot.is_some() {
-        return false;
+    match leases.get(&finished.id) {
+        Some(work) if Arc::ptr_eq(&work.pool, finished) => leases.remove(&finished.id),
+        _ => None,
     }
-    work.micros += d.micros;
-    match d.outcome {
-        Ok(e) => *slot = Some(e),
-        Err(why) => work.failed = Some(why),
-    }
-    work.left -= 1;
-    work.left == 0
+}
+
+/// A finished lease's answer: its evaluations in genome order, or the
+/// first reason one of its genomes could not be evaluated.
+fn answer(finished: &PoolLease) -> Result<Vec<v1::GenomeResult>, String> {
+    finished
+        .take_results()
+        .into_iter()
+        .enumerate()
+        .map(|(i, r)| match r {
+            Some(Ok(e)) => Ok(v1::GenomeResult {
+                index: i as u32,
+                evaluation: Some(e),
+            }),
+            Some(Err(why)) => Err(why),
+            None => Err(format!("genome {i} of the lease has no result")),
+        })
+        .collect()
 }
 
 /// Queues an Assign's genomes; an Assign that cannot be read is answered at once with a Reject.
@@ -495,23 +551,20 @@ fn accept(
             empty,
         ))));
     }
+    let shared = Arc::new(PoolLease::new(session, a.lease_id, n));
     leases.insert(
         a.lease_id,
         LeaseWork {
             attempt: a.attempt,
             run: a.run_id,
             generation: a.generation,
-            results: vec![None; n],
-            left: n,
-            micros: 0,
-            failed: None,
+            pool: Arc::clone(&shared),
         },
     );
     for (index, genome) in a.genomes.into_iter().enumerate() {
         pool.jobs
             .send(Job {
-                session,
-                lease: a.lease_id,
+                lease: Arc::clone(&shared),
                 index,
                 genome,
                 domain,
@@ -537,78 +590,138 @@ fn classify(s: tonic::Status) -> Refusal {
 mod tests {
     use super::*;
 
-    fn lease_of(n: usize) -> LeaseWork {
+    fn work(pool: &Arc<PoolLease>) -> LeaseWork {
         LeaseWork {
             attempt: 1,
             run: 1,
             generation: 0,
-            results: vec![None; n],
-            left: n,
-            micros: 0,
-            failed: None,
+            pool: Arc::clone(pool),
         }
     }
 
-    fn done(session: u64, lease: u64, index: usize) -> Done {
-        Done {
-            session,
-            lease,
+    fn job(lease: &Arc<PoolLease>, index: usize) -> Job {
+        Job {
+            lease: Arc::clone(lease),
             index,
-            outcome: Ok(v1::Evaluation::default()),
-            micros: 5,
+            genome: v1::Genome::default(),
+            domain: common::Domain::DualTask,
+            method: common::Method::OneModule,
+            profile: common::ProfileKind::Original,
         }
     }
 
-    /// A restarted master numbers its leases from 1 again: a genome of an
-    /// earlier session that finishes under a lease id of the new one (the
-    /// CI failure: index 37 of a one-genome lease) changes nothing, nor
-    /// does an index the lease lacks or a second result for one genome.
+    /// A restarted master numbers its leases from 1 again: a lease of an
+    /// earlier session that finishes under the id of a lease of the new one
+    /// (the CI failure: index 37 of a one-genome lease) changes nothing, nor
+    /// does a lease the session no longer holds.
     #[test]
-    fn results_of_earlier_sessions_and_foreign_indices_change_nothing() {
-        let mut leases = HashMap::from([(7, lease_of(2))]);
-        assert!(!record(&mut leases, 2, done(1, 7, 37)));
-        assert!(!record(&mut leases, 2, done(1, 7, 0)));
-        assert!(!record(&mut leases, 2, done(2, 7, 37)));
-        assert!(!record(&mut leases, 2, done(2, 8, 0)));
-        let w = &leases[&7];
-        assert_eq!((w.left, w.micros), (2, 0));
-        assert!(w.results.iter().all(Option::is_none));
-        assert!(!record(&mut leases, 2, done(2, 7, 1)));
-        assert!(!record(&mut leases, 2, done(2, 7, 1)), "a second result");
-        assert_eq!(leases[&7].left, 1);
+    fn leases_of_earlier_sessions_and_others_of_the_same_id_change_nothing() {
+        let held = Arc::new(PoolLease::new(2, 7, 1));
+        let mut leases = HashMap::from([(7, work(&held))]);
+        let earlier = Arc::new(PoolLease::new(1, 7, 38));
+        let same_id = Arc::new(PoolLease::new(2, 7, 1));
+        let other = Arc::new(PoolLease::new(2, 8, 1));
+        for stale in [&earlier, &same_id, &other] {
+            assert!(take_finished(&mut leases, 2, stale).is_none());
+        }
         assert!(
-            record(&mut leases, 2, done(2, 7, 0)),
-            "the lease is complete"
+            take_finished(&mut leases, 1, &held).is_none(),
+            "the wrong session"
+        );
+        assert_eq!(leases.len(), 1);
+        assert!(take_finished(&mut leases, 2, &held).is_some());
+        assert!(leases.is_empty());
+        assert!(
+            take_finished(&mut leases, 2, &held).is_none(),
+            "taken twice"
         );
     }
 
-    /// A job queued by an earlier session is skipped, not evaluated.
+    /// A session's leases still held when it ends are revoked, so their
+    /// queued genomes are not evaluated while the worker reconnects.
     #[test]
-    fn the_pool_skips_jobs_of_earlier_sessions() {
+    fn a_sessions_leases_are_revoked_when_it_ends() {
+        let lease = Arc::new(PoolLease::new(1, 4, 2));
+        let held = Held(HashMap::from([(4, work(&lease))]));
+        assert!(!lease.revoked.load(Ordering::Acquire));
+        drop(held);
+        assert!(lease.revoked.load(Ordering::Acquire));
+    }
+
+    /// The async side hears once per lease, after its last genome, with
+    /// every genome's answer in order; a genome that cannot be read makes
+    /// the lease's answer a rejection.
+    #[test]
+    fn a_lease_comes_back_once_when_its_last_genome_is_done() {
+        let (tx, mut rx) = mpsc::unbounded_channel();
+        let pool = Pool::new(2, tx);
+        let session = pool.begin_session();
+        let genome = proto::genome_to_wire(&common::sample::sample_genome(
+            common::Domain::DualTask,
+            common::Method::OneModule,
+            3,
+            1,
+        ));
+        let (good, bad) = (
+            Arc::new(PoolLease::new(session, 1, 5)),
+            Arc::new(PoolLease::new(session, 2, 3)),
+        );
+        for index in 0..5 {
+            let mut j = job(&good, index);
+            j.genome = genome.clone();
+            pool.jobs.send(j).unwrap();
+        }
+        for index in 0..3 {
+            let mut j = job(&bad, index);
+            if index != 1 {
+                j.genome = genome.clone();
+            }
+            pool.jobs.send(j).unwrap();
+        }
+        let mut finished = [rx.blocking_recv().unwrap(), rx.blocking_recv().unwrap()];
+        finished.sort_by_key(|l| l.id);
+        assert!(Arc::ptr_eq(&finished[0], &good) && Arc::ptr_eq(&finished[1], &bad));
+        drop(pool);
+        assert!(rx.blocking_recv().is_none(), "one message per lease");
+        let evaluations = answer(&good).expect("every genome evaluated");
+        assert_eq!(evaluations.len(), 5);
+        let fitness = evaluations[0].evaluation.as_ref().unwrap().fitness;
+        for (i, e) in evaluations.iter().enumerate() {
+            assert_eq!(e.index as usize, i);
+            assert_eq!(
+                e.evaluation.as_ref().unwrap().fitness.to_bits(),
+                fitness.to_bits()
+            );
+        }
+        assert!(good.micros.load(Ordering::Acquire) > 0);
+        assert!(answer(&bad).is_err(), "the empty genome does not decode");
+    }
+
+    /// Jobs queued by an earlier session, or of a revoked lease, are
+    /// skipped, not evaluated.
+    #[test]
+    fn the_pool_skips_jobs_of_earlier_sessions_and_revoked_leases() {
         let (tx, mut rx) = mpsc::unbounded_channel();
         let pool = Pool::new(1, tx);
         let old = pool.begin_session();
         let new = pool.begin_session();
-        for (session, lease) in [(old, 1), (new, 2)] {
-            pool.jobs
-                .send(Job {
-                    session,
-                    lease,
-                    index: 0,
-                    genome: v1::Genome::default(),
-                    domain: common::Domain::DualTask,
-                    method: common::Method::OneModule,
-                    profile: common::ProfileKind::Original,
-                })
-                .unwrap();
+        let stale = Arc::new(PoolLease::new(old, 1, 1));
+        let revoked = Arc::new(PoolLease::new(new, 2, 1));
+        revoked.revoked.store(true, Ordering::Release);
+        let live = Arc::new(PoolLease::new(new, 3, 1));
+        for l in [&stale, &revoked, &live] {
+            pool.jobs.send(job(l, 0)).unwrap();
         }
-        let d = rx.blocking_recv().expect("the new session's job answered");
-        assert_eq!((d.session, d.lease), (new, 2));
-        assert!(d.outcome.is_err(), "an empty genome does not decode");
+        let d = rx.blocking_recv().expect("the live lease answered");
+        assert!(Arc::ptr_eq(&d, &live));
+        assert!(answer(&d).is_err(), "an empty genome does not decode");
         drop(pool);
         assert!(
             rx.blocking_recv().is_none(),
-            "the old job was never answered"
+            "the skipped jobs were never answered"
         );
+        for l in [&stale, &revoked] {
+            assert_eq!(l.left.load(Ordering::Acquire), 1, "not evaluated");
+        }
     }
 }
