@@ -2,7 +2,8 @@
 # The master's CPU per evaluation with real workers: `master serve` plus two
 # `worker connect --slots 1` on a dual-task experiment at the paper's
 # population (4 methods x 2 runs x 40 generations); the master process's
-# utime+stime from /proc divided by the evaluations stored. It also prints
+# utime+stime from /proc divided by the evaluations stored (and the same for
+# the two worker processes together). It also prints
 # a SHA-256 of every stored generation row (fitness values as IEEE bits), so
 # two builds compared side by side are seen to evolve identical histories.
 #
@@ -37,14 +38,17 @@ for r in $(seq "$REPEATS"); do
   "${cg[@]}" "$BIN/master" serve --listen "127.0.0.1:$port" --db "$db" >"$TMP/master$r.log" 2>&1 &
   mpid=$!
   for _ in $(seq 600); do "$BIN/master" health --addr "http://127.0.0.1:$port" >/dev/null 2>&1 && break; sleep 0.1; done
+  wpids=()
   for i in 1 2; do
     "$BIN/worker" connect "http://127.0.0.1:$port" --slots 1 --name "w$i" >"$TMP/worker$r-$i.log" 2>&1 &
+    wpids+=($!)
   done
   sleep 1
-  c0=$(cpu $mpid); t0=$(date +%s.%N)
+  wcpu() { local s=0; for p in "${wpids[@]}"; do s=$((s + $(cpu "$p"))); done; echo $s; }
+  c0=$(cpu $mpid); w0=$(wcpu); t0=$(date +%s.%N)
   "$BIN/master" submit "$TMP/cpu.toml" --addr "http://127.0.0.1:$port" >/dev/null
   until "$BIN/master" status --addr "http://127.0.0.1:$port" | awk 'NR>1 && $0 !~ /done/ {b=1} END {exit b}'; do sleep 0.2; done
-  t1=$(date +%s.%N); c1=$(cpu $mpid)
+  t1=$(date +%s.%N); c1=$(cpu $mpid); w1=$(wcpu)
   evals=$(python3 -c 'import sqlite3,sys; c=sqlite3.connect(sys.argv[1]); print(c.execute("select sum(evaluations) from runs").fetchone()[0] or 0)' "$db")
   kill $(jobs -p) 2>/dev/null || true; wait 2>/dev/null || true
   python3 - "$db" <<'PY'
@@ -60,11 +64,12 @@ for row in rows:
         h.update(b"|")
 print("history", h.hexdigest()[:16])
 PY
-  python3 - "$evals" "$t0" "$t1" "$c0" "$c1" <<'PY'
+  python3 - "$evals" "$t0" "$t1" "$c0" "$c1" "$w0" "$w1" <<'PY'
 import sys
-e, t0, t1, c0, c1 = map(float, sys.argv[1:])
-cpu = (c1 - c0) / 100
-print(f"{e:.0f} evaluations in {t1 - t0:.1f} s ({e / (t1 - t0):.0f}/s); master CPU {cpu:.2f} s = {cpu * 1e6 / e:.2f} us per evaluation")
+e, t0, t1, c0, c1, w0, w1 = map(float, sys.argv[1:])
+cpu, wcpu = (c1 - c0) / 100, (w1 - w0) / 100
+print(f"{e:.0f} evaluations in {t1 - t0:.1f} s ({e / (t1 - t0):.0f}/s); master CPU {cpu:.2f} s = {cpu * 1e6 / e:.2f} us per evaluation; "
+      f"the two workers' CPU {wcpu:.2f} s = {wcpu * 1e6 / e:.1f} us per evaluation")
 PY
   if [ -n "${MBH_CALLGRIND:-}" ]; then
     # Start-up (opening the store, computing the evaluation fingerprint) is

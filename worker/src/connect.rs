@@ -102,6 +102,9 @@ pub enum ConnectError {
 /// --slots 1`, dual task 1M, perf samples of generations 5 to 45): about 30
 /// us of CPU per genome went to those wake-ups, a seventh of the whole
 /// process, while a lease holds up to `SchedulerConfig::max_batch` genomes.
+/// (That was with the other core idle; with every core busy a wake-up is
+/// cheaper, and two `worker connect` processes on two cores measured the
+/// same CPU per genome before and after: docs/performance.md section 6.)
 ///
 /// Lease ids are a master's: one restarted from its database numbers its
 /// leases from 1 again (a CI run once saw a worker panic on "index 37, len
