@@ -555,7 +555,7 @@ fn accept(
         ))));
     }
     let shared = Arc::new(PoolLease::new(session, a.lease_id, n));
-    leases.insert(
+    let replaced = leases.insert(
         a.lease_id,
         LeaseWork {
             attempt: a.attempt,
@@ -564,6 +564,11 @@ fn accept(
             pool: Arc::clone(&shared),
         },
     );
+    // A master does not reuse a lease id within a session; if one did, the
+    // earlier lease could never be answered, so its genomes are skipped.
+    if let Some(earlier) = replaced {
+        earlier.pool.revoked.store(true, Ordering::Release);
+    }
     for (index, genome) in a.genomes.into_iter().enumerate() {
         pool.jobs
             .send(Job {
