@@ -138,6 +138,11 @@ impl PoolLease {
         }
     }
 
+    /// Marks the lease revoked: its genomes still queued are skipped.
+    fn revoke(&self) {
+        self.revoked.store(true, Ordering::Release);
+    }
+
     /// The results, taken out (each genome's once the lease is finished).
     fn take_results(&self) -> Vec<Option<Result<v1::Evaluation, String>>> {
         // A poisoned lock only means an evaluation thread panicked
@@ -244,7 +249,7 @@ struct Held(HashMap<u64, LeaseWork>);
 impl Drop for Held {
     fn drop(&mut self) {
         for work in self.0.values() {
-            work.pool.revoked.store(true, Ordering::Release);
+            work.pool.revoke();
         }
     }
 }
@@ -427,7 +432,7 @@ async fn session(
                     }
                     Some(v1::master_message::Body::Revoke(r)) => {
                         if let Some(work) = leases.remove(&r.lease_id) {
-                            work.pool.revoked.store(true, Ordering::Release);
+                            work.pool.revoke();
                         }
                     }
                     Some(v1::master_message::Body::Drain(d)) => {
@@ -567,7 +572,7 @@ fn accept(
     // A master does not reuse a lease id within a session; if one did, the
     // earlier lease could never be answered, so its genomes are skipped.
     if let Some(earlier) = replaced {
-        earlier.pool.revoked.store(true, Ordering::Release);
+        earlier.pool.revoke();
     }
     for (index, genome) in a.genomes.into_iter().enumerate() {
         pool.jobs
@@ -715,7 +720,7 @@ mod tests {
         let new = pool.begin_session();
         let stale = Arc::new(PoolLease::new(old, 1, 1));
         let revoked = Arc::new(PoolLease::new(new, 2, 1));
-        revoked.revoked.store(true, Ordering::Release);
+        revoked.revoke();
         let live = Arc::new(PoolLease::new(new, 3, 1));
         for l in [&stale, &revoked, &live] {
             pool.jobs.send(job(l, 0)).unwrap();
