@@ -24,7 +24,7 @@ import statistics
 import subprocess
 import tempfile
 
-POPULATION = 300  # the experiment default (docs/spec/evolution.md)
+POPULATION = 300  # written into the experiment, so the division below is right by construction
 
 
 def bench(binary, a):
@@ -44,7 +44,7 @@ def run_cpu(binary, a, generations):
         with open(exp, "w") as f:
             f.write(f'name = "side-by-side"\nseed = {a.seed}\ndomains = ["{a.domain}"]\n'
                     f'methods = ["{a.method}"]\nruns = 1\ngenerations = {generations}\n'
-                    f'profile = "{a.profile}"\n')
+                    f'population = {POPULATION}\nprofile = "{a.profile}"\n')
         p = subprocess.Popen([binary, "run", "--local-workers", "1", "--slots", "1",
                               "--db", os.path.join(d, "x.sqlite"), exp],
                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
