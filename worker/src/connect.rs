@@ -110,11 +110,11 @@ pub enum ConnectError {
 /// leases from 1 again (a CI run once saw a worker panic on "index 37, len
 /// 1" when results were matched by id). So each job holds its own lease,
 /// a finished lease is matched to the session's table by identity
-/// ([`Arc::ptr_eq`]) as well as by id, and a job of an earlier session, or
-/// of a lease the master revoked, is skipped unevaluated.
+/// ([`Arc::ptr_eq`]) as well as by id, and a job of a revoked lease is
+/// skipped unevaluated. A session's leases are revoked when it ends
+/// ([`Held`]), so no session counter is needed: a lease of an earlier
+/// session is both revoked and absent from this session's table.
 struct PoolLease {
-    /// The session that queued it (see [`Pool::begin_session`]).
-    session: u64,
     id: u64,
     /// Set when the master revokes the lease: its queued genomes are skipped.
     revoked: AtomicBool,
@@ -127,9 +127,8 @@ struct PoolLease {
 }
 
 impl PoolLease {
-    fn new(session: u64, id: u64, n: usize) -> PoolLease {
+    fn new(id: u64, n: usize) -> PoolLease {
         PoolLease {
-            session,
             id,
             revoked: AtomicBool::new(false),
             left: AtomicUsize::new(n),
@@ -165,18 +164,15 @@ struct Job {
 /// to the async side once (see [`PoolLease`]).
 struct Pool {
     jobs: std_mpsc::Sender<Job>,
-    session: Arc<AtomicU64>,
 }
 
 impl Pool {
     fn new(slots: usize, done: mpsc::UnboundedSender<Arc<PoolLease>>) -> Pool {
         let (tx, rx) = std_mpsc::channel::<Job>();
         let rx = Arc::new(Mutex::new(rx));
-        let session = Arc::new(AtomicU64::new(0));
         for i in 0..slots {
             let rx = Arc::clone(&rx);
             let done = done.clone();
-            let current = Arc::clone(&session);
             std::thread::Builder::new()
                 .name(format!("eval-{i}"))
                 .spawn(move || {
@@ -186,9 +182,7 @@ impl Pool {
                             _ => return,
                         };
                         let lease = &job.lease;
-                        if lease.session != current.load(Ordering::Acquire)
-                            || lease.revoked.load(Ordering::Acquire)
-                        {
+                        if lease.revoked.load(Ordering::Acquire) {
                             continue;
                         }
                         let t = Instant::now();
@@ -224,12 +218,7 @@ impl Pool {
                 })
                 .expect("spawn an evaluation thread");
         }
-        Pool { jobs: tx, session }
-    }
-
-    /// Starts a new session: from now on the jobs of earlier ones are skipped.
-    fn begin_session(&self) -> u64 {
-        self.session.fetch_add(1, Ordering::AcqRel) + 1
+        Pool { jobs: tx }
     }
 }
 
@@ -384,7 +373,6 @@ async fn session(
         }
     };
     tracing::info!(worker_id = %welcome.worker_id, url = %opts.url, "connected");
-    let epoch = pool.begin_session();
     let mut heartbeat = tokio::time::interval(Duration::from_millis(
         welcome.heartbeat_ms.clamp(100, 60_000) as u64,
     ));
@@ -420,7 +408,7 @@ async fn session(
                         if draining {
                             continue;
                         }
-                        match accept(a, pool, epoch, leases) {
+                        match accept(a, pool, leases) {
                             Ok(Some(answer)) => {
                                 if out_tx.send(answer).await.is_err() {
                                     return Ok(Ended::Lost("the stream to the master closed".into()));
@@ -450,7 +438,7 @@ async fn session(
                 None => return Ok(Ended::Lost("the master closed the stream".into())),
             },
             Some(finished) = done_rx.recv() => {
-                let Some(work) = take_finished(leases, epoch, &finished) else {
+                let Some(work) = take_finished(leases, &finished) else {
                     continue;
                 };
                 let lease = finished.id;
@@ -485,17 +473,13 @@ async fn session(
     }
 }
 
-/// Takes a finished lease out of the session's table. None for a lease of
-/// an earlier session, or one no longer held (revoked), even when a lease
-/// of this session has the same id.
+/// Takes a finished lease out of the session's table. None for a lease
+/// the table does not hold (one of an earlier session, or revoked), even
+/// when a lease it holds has the same id.
 fn take_finished(
     leases: &mut HashMap<u64, LeaseWork>,
-    session: u64,
     finished: &Arc<PoolLease>,
 ) -> Option<LeaseWork> {
-    if finished.session != session {
-        return None;
-    }
     match leases.get(&finished.id) {
         Some(work) if Arc::ptr_eq(&work.pool, finished) => leases.remove(&finished.id),
         _ => None,
@@ -524,7 +508,6 @@ fn answer(finished: &PoolLease) -> Result<Vec<v1::GenomeResult>, String> {
 fn accept(
     a: v1::Assign,
     pool: &Pool,
-    session: u64,
     leases: &mut HashMap<u64, LeaseWork>,
 ) -> Result<Option<v1::WorkerMessage>, String> {
     let n = a.genomes.len();
@@ -559,7 +542,7 @@ fn accept(
             empty,
         ))));
     }
-    let shared = Arc::new(PoolLease::new(session, a.lease_id, n));
+    let shared = Arc::new(PoolLease::new(a.lease_id, n));
     let replaced = leases.insert(
         a.lease_id,
         LeaseWork {
@@ -629,32 +612,25 @@ mod tests {
     /// does a lease the session no longer holds.
     #[test]
     fn leases_of_earlier_sessions_and_others_of_the_same_id_change_nothing() {
-        let held = Arc::new(PoolLease::new(2, 7, 1));
+        let held = Arc::new(PoolLease::new(7, 1));
         let mut leases = HashMap::from([(7, work(&held))]);
-        let earlier = Arc::new(PoolLease::new(1, 7, 38));
-        let same_id = Arc::new(PoolLease::new(2, 7, 1));
-        let other = Arc::new(PoolLease::new(2, 8, 1));
+        let earlier = Arc::new(PoolLease::new(7, 38));
+        let same_id = Arc::new(PoolLease::new(7, 1));
+        let other = Arc::new(PoolLease::new(8, 1));
         for stale in [&earlier, &same_id, &other] {
-            assert!(take_finished(&mut leases, 2, stale).is_none());
+            assert!(take_finished(&mut leases, stale).is_none());
         }
-        assert!(
-            take_finished(&mut leases, 1, &held).is_none(),
-            "the wrong session"
-        );
         assert_eq!(leases.len(), 1);
-        assert!(take_finished(&mut leases, 2, &held).is_some());
+        assert!(take_finished(&mut leases, &held).is_some());
         assert!(leases.is_empty());
-        assert!(
-            take_finished(&mut leases, 2, &held).is_none(),
-            "taken twice"
-        );
+        assert!(take_finished(&mut leases, &held).is_none(), "taken twice");
     }
 
     /// A session's leases still held when it ends are revoked, so their
     /// queued genomes are not evaluated while the worker reconnects.
     #[test]
     fn a_sessions_leases_are_revoked_when_it_ends() {
-        let lease = Arc::new(PoolLease::new(1, 4, 2));
+        let lease = Arc::new(PoolLease::new(4, 2));
         let held = Held(HashMap::from([(4, work(&lease))]));
         assert!(!lease.revoked.load(Ordering::Acquire));
         drop(held);
@@ -668,7 +644,6 @@ mod tests {
     fn a_lease_comes_back_once_when_its_last_genome_is_done() {
         let (tx, mut rx) = mpsc::unbounded_channel();
         let pool = Pool::new(2, tx);
-        let session = pool.begin_session();
         let genome = proto::genome_to_wire(&common::sample::sample_genome(
             common::Domain::DualTask,
             common::Method::OneModule,
@@ -676,8 +651,8 @@ mod tests {
             1,
         ));
         let (good, bad) = (
-            Arc::new(PoolLease::new(session, 1, 5)),
-            Arc::new(PoolLease::new(session, 2, 3)),
+            Arc::new(PoolLease::new(1, 5)),
+            Arc::new(PoolLease::new(2, 3)),
         );
         for index in 0..5 {
             let mut j = job(&good, index);
@@ -710,18 +685,17 @@ mod tests {
         assert!(answer(&bad).is_err(), "the empty genome does not decode");
     }
 
-    /// Jobs queued by an earlier session, or of a revoked lease, are
-    /// skipped, not evaluated.
+    /// Jobs still queued from a session that ended, or of a lease the
+    /// master revoked, are skipped, not evaluated.
     #[test]
     fn the_pool_skips_jobs_of_earlier_sessions_and_revoked_leases() {
         let (tx, mut rx) = mpsc::unbounded_channel();
         let pool = Pool::new(1, tx);
-        let old = pool.begin_session();
-        let new = pool.begin_session();
-        let stale = Arc::new(PoolLease::new(old, 1, 1));
-        let revoked = Arc::new(PoolLease::new(new, 2, 1));
+        let stale = Arc::new(PoolLease::new(1, 1));
+        drop(Held(HashMap::from([(1, work(&stale))])));
+        let revoked = Arc::new(PoolLease::new(2, 1));
         revoked.revoke();
-        let live = Arc::new(PoolLease::new(new, 3, 1));
+        let live = Arc::new(PoolLease::new(3, 1));
         for l in [&stale, &revoked, &live] {
             pool.jobs.send(job(l, 0)).unwrap();
         }
