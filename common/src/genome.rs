@@ -349,17 +349,19 @@ struct GenomeJson {
     links: Vec<LinkJson>,
 }
 
-/// Finds neurons by id for the link checks: a 256-slot table of positions
-/// by the id's low byte, so most lookups are one load and a compare; an id
-/// whose slot holds another neuron (or none) is looked up by binary search
-/// as [`Genome::neuron`] does, so every answer is the binary search's.
-struct NeuronLookup {
+/// Finds neurons by id in a genome's neuron list (sorted by id): a 256-slot
+/// table of positions by the id's low byte, so most lookups are one load
+/// and a compare; an id whose slot holds another neuron (or none) is looked
+/// up by binary search as [`Genome::neuron`] does, so every answer is the
+/// binary search's. Used by the structural check and by crossover.
+pub struct NeuronLookup {
     /// Position + 1 of a neuron whose id has this low byte (0: none).
     slots: [u8; 256],
 }
 
 impl NeuronLookup {
-    fn new(neurons: &[Neuron]) -> NeuronLookup {
+    /// The table for `neurons`, sorted by id.
+    pub fn new(neurons: &[Neuron]) -> NeuronLookup {
         let mut slots = [0u8; 256];
         // Positions from 255 on are left to the binary search.
         for (k, n) in neurons.iter().enumerate().take(255) {
@@ -368,15 +370,21 @@ impl NeuronLookup {
         NeuronLookup { slots }
     }
 
-    /// The neuron with `id` in `neurons` (sorted by id, the list this was
+    /// The position of the neuron with `id` in `neurons` (the list this was
     /// built from).
     #[inline]
-    fn get<'a>(&self, neurons: &'a [Neuron], id: u32) -> Option<&'a Neuron> {
-        let k = self.slots[(id & 0xff) as usize] as usize;
-        match neurons.get(k.wrapping_sub(1)) {
-            Some(n) if n.id == id => Some(n),
-            _ => neuron_by_id(neurons, id),
+    pub fn position(&self, neurons: &[Neuron], id: u32) -> Option<usize> {
+        let k = (self.slots[(id & 0xff) as usize] as usize).wrapping_sub(1);
+        match neurons.get(k) {
+            Some(n) if n.id == id => Some(k),
+            _ => neurons.binary_search_by_key(&id, |n| n.id).ok(),
         }
+    }
+
+    /// The neuron with `id` in `neurons` (the list this was built from).
+    #[inline]
+    pub fn get<'a>(&self, neurons: &'a [Neuron], id: u32) -> Option<&'a Neuron> {
+        self.position(neurons, id).map(|k| &neurons[k])
     }
 }
 

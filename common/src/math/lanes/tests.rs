@@ -90,7 +90,7 @@ fn with_neighbours(xs: &[f64]) -> Vec<f64> {
     for &x in xs {
         for d in -3i64..=3 {
             if x.is_finite() && x != 0.0 {
-                out.push(f64::from_bits((x.to_bits() as i64 + d) as u64));
+                out.push(f64::from_bits((x.to_bits() as i64).wrapping_add(d) as u64));
             }
         }
         out.push(x);
@@ -335,7 +335,7 @@ fn f32_exp_has_the_scalar_bits_on_every_path() {
         100.0f32, -110.0, 88.72, 88.73, -87.33, -103.28, -103.97, 0.0, -0.0,
     ] {
         for d in -50i32..=50 {
-            xs.push(f32::from_bits((t.to_bits() as i32 + d) as u32));
+            xs.push(f32::from_bits((t.to_bits() as i32).wrapping_add(d) as u32));
         }
     }
     xs.extend([
