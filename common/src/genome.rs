@@ -499,6 +499,50 @@ impl Genome {
         Ok(g)
     }
 
+    /// [`Genome::new`] for parts that may be `template`'s with only link
+    /// weights changed, as a weight mutation leaves them. Then only the
+    /// limits and the weights are checked: every other check looks at what
+    /// is the same as in `template`, which passed it. Other parts get the
+    /// full check. Either way the answer is `Genome::new`'s, error included
+    /// (`tests/genome.rs`, `new_like_answers_as_new_does`).
+    ///
+    /// Reproduction makes about half of each generation this way, and the
+    /// full check was about 2,300 instructions per child, against a few
+    /// hundred for the comparison (`docs/performance.md` section 3, sixth
+    /// round).
+    pub fn new_like(
+        template: &Genome,
+        neurons: Vec<Neuron>,
+        links: Vec<Link>,
+        preference: bool,
+        limits: &GenomeLimits,
+    ) -> Result<Genome, GenomeError> {
+        let same_structure = preference == (template.module_width == 3)
+            && neurons == template.neurons
+            && links.len() == template.links.len()
+            && links.iter().zip(&template.links).all(|(a, b)| {
+                a.innovation == b.innovation
+                    && a.source == b.source
+                    && a.target == b.target
+                    && a.enabled == b.enabled
+            });
+        if !same_structure {
+            return Genome::new(neurons, links, preference, limits);
+        }
+        limits.check(neurons.len(), links.len())?;
+        if let Some(l) = links.iter().find(|l| !l.weight.is_finite()) {
+            return Err(GenomeError::NonFiniteWeight {
+                innovation: l.innovation,
+                weight: l.weight,
+            });
+        }
+        Ok(Genome {
+            neurons,
+            links,
+            module_width: template.module_width,
+        })
+    }
+
     /// Parses and checks genome JSON. Never panics on any input.
     pub fn from_json(text: &str, limits: &GenomeLimits) -> Result<Genome, GenomeError> {
         let raw: GenomeJson =

@@ -399,3 +399,81 @@ fn link_ends_are_found_among_many_neurons_whose_ids_share_low_bytes() {
         );
     }
 }
+
+/// `Genome::new_like` gives `Genome::new`'s answer, genome or error, for
+/// parts that are the template's with only weights changed (its fast path)
+/// and for parts changed in any other way (the full check): other ends, a
+/// link into an input, an unknown neuron, a repeated pair, links out of
+/// order, a changed or missing neuron, another module width, tight limits.
+#[test]
+fn new_like_answers_as_new_does() {
+    use common::genome::{Link, Neuron};
+    use common::rng::RunRng;
+    let mut rng = RunRng::new(3);
+    let (mut fast, mut refused) = (0, 0);
+    for case in 0..3000u64 {
+        let (d, m) = (
+            Domain::ALL[case as usize % 4],
+            Method::ALL[(case / 4) as usize % 8],
+        );
+        let t = sample_genome(d, m, case, (case % 6) as usize);
+        let mut neurons: Vec<Neuron> = t.neurons().to_vec();
+        let mut links: Vec<Link> = t.links().to_vec();
+        let mut preference = t.module_width() == 3;
+        let mut limits = GenomeLimits::default();
+        for l in links.iter_mut() {
+            if rng.uniform() < 0.5 {
+                l.weight = rng.uniform() * 6.0 - 3.0;
+            }
+        }
+        let pick = rng.below(links.len());
+        let input = t.inputs().next().expect("an input").id;
+        match case % 13 {
+            0 => links[pick].weight = f64::NAN,
+            1 => links[pick].weight = f64::NEG_INFINITY,
+            2 => links[pick].target = input,
+            3 => links[pick].source = u32::MAX,
+            4 => {
+                let other = links[(pick + 1) % links.len()];
+                (links[pick].source, links[pick].target) = (other.source, other.target);
+            }
+            5 if links.len() > 1 => {
+                let last = links.len() - 1;
+                links.swap(0, last);
+            }
+            6 => {
+                let target = links[pick].target;
+                neurons.retain(|n| n.id != target);
+            }
+            7 => {
+                let k = rng.below(neurons.len());
+                neurons[k].activation = None;
+            }
+            8 => preference = !preference,
+            9 => limits.max_links = t.links().len() - 1,
+            10 => links[pick].enabled = !links[pick].enabled,
+            11 => {
+                let mut dup = links[pick];
+                dup.innovation += 1;
+                links.insert(pick + 1, dup);
+            }
+            _ => {}
+        }
+        let same = neurons == t.neurons()
+            && links.len() == t.links().len()
+            && links.iter().zip(t.links()).all(|(a, b)| {
+                (a.innovation, a.source, a.target) == (b.innovation, b.source, b.target)
+            })
+            && preference == (t.module_width() == 3);
+        fast += usize::from(same);
+        let expected = Genome::new(neurons.clone(), links.clone(), preference, &limits);
+        refused += usize::from(expected.is_err());
+        let got = Genome::new_like(&t, neurons, links, preference, &limits);
+        // By their Debug text: a NaN weight in an error is not equal to itself.
+        assert_eq!(format!("{got:?}"), format!("{expected:?}"), "case {case}");
+    }
+    assert!(
+        fast > 1000 && refused > 1000,
+        "{fast} same structure, {refused} refused"
+    );
+}

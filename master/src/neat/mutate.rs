@@ -127,6 +127,21 @@ impl Draft {
         )
     }
 
+    /// [`Draft::finish`] for a draft made from `template` ([`Draft::of`]):
+    /// when only weights changed, only they are checked ([`Genome::new_like`]).
+    pub fn finish_like(mut self, template: &Genome) -> Result<Genome, GenomeError> {
+        if !self.links.is_sorted_by_key(|l| l.innovation) {
+            self.links.sort_by_key(|l| l.innovation);
+        }
+        Genome::new_like(
+            template,
+            self.neurons,
+            self.links,
+            self.preference,
+            &GenomeLimits::default(),
+        )
+    }
+
     fn has_link(&self, source: u32, target: u32) -> bool {
         self.links
             .iter()

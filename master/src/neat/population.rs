@@ -637,7 +637,7 @@ impl<'a> Parents<'a> {
         mutate(rng, &mut d, &mut births.innovations, self.cfg, self.mm);
         let id = births.id();
         let genome = d
-            .finish()
+            .finish_like(&p.genome)
             .map_err(|source| ReproductionError { id, source })?;
         births.push(id, genome, [Some(p.species), None]);
         Ok(())
