@@ -232,7 +232,7 @@ impl Population {
             s.members.clear();
             s.members.extend(keyed.iter().map(|k| k.2));
         }
-        let champion = self.champion_fitness();
+        let champion = self.champion_fitness(&index);
         let mut stagnation_seen = false;
         for s in self.species.iter_mut() {
             let top = fit(&s.members[0]);
@@ -288,9 +288,9 @@ impl Population {
         self.complexity = size as f32 / self.individuals.len() as f32;
     }
 
-    /// The champion's fitness: the highest Members[0] fitness.
-    fn champion_fitness(&self) -> f64 {
-        let index = self.index();
+    /// The champion's fitness: the highest Members[0] fitness (`index`:
+    /// [`Population::index`]).
+    fn champion_fitness(&self, index: &HashMap<u64, usize>) -> f64 {
         self.species
             .iter()
             .map(|s| self.individuals[index[&s.members[0]]].fitness())
