@@ -112,34 +112,32 @@ impl Draft {
     }
 
     /// The finished genome, validated.
-    pub fn finish(mut self) -> Result<Genome, GenomeError> {
-        // `Genome::new` sorts the neurons by id (stably, as this did); a
-        // draft's links are mostly in order already, and checking spares
-        // the stable sort's scratch allocation.
-        if !self.links.is_sorted_by_key(|l| l.innovation) {
-            self.links.sort_by_key(|l| l.innovation);
-        }
-        Genome::new(
-            self.neurons,
-            self.links,
-            self.preference,
-            &GenomeLimits::default(),
-        )
+    pub fn finish(self) -> Result<Genome, GenomeError> {
+        let d = self.sorted();
+        Genome::new(d.neurons, d.links, d.preference, &GenomeLimits::default())
     }
 
     /// [`Draft::finish`] for a draft made from `template` ([`Draft::of`]):
     /// when only weights changed, only they are checked ([`Genome::new_like`]).
-    pub fn finish_like(mut self, template: &Genome) -> Result<Genome, GenomeError> {
+    pub fn finish_like(self, template: &Genome) -> Result<Genome, GenomeError> {
+        let d = self.sorted();
+        Genome::new_like(
+            template,
+            d.neurons,
+            d.links,
+            d.preference,
+            &GenomeLimits::default(),
+        )
+    }
+
+    /// The draft with its links in innovation order (`Genome::new` sorts
+    /// the neurons by id itself). A draft's links are mostly in order
+    /// already, and checking spares the stable sort's scratch allocation.
+    fn sorted(mut self) -> Draft {
         if !self.links.is_sorted_by_key(|l| l.innovation) {
             self.links.sort_by_key(|l| l.innovation);
         }
-        Genome::new_like(
-            template,
-            self.neurons,
-            self.links,
-            self.preference,
-            &GenomeLimits::default(),
-        )
+        self
     }
 
     fn has_link(&self, source: u32, target: u32) -> bool {
