@@ -504,7 +504,10 @@ impl Genome {
     /// limits and the weights are checked: every other check looks at what
     /// is the same as in `template`, which passed it. Other parts get the
     /// full check. Either way the answer is `Genome::new`'s, error included
-    /// (`tests/genome.rs`, `new_like_answers_as_new_does`).
+    /// (`tests/genome.rs`, `new_like_answers_as_new_does`). With the genome
+    /// comes whether it took the fast path: its neurons, and its links'
+    /// innovations, ends and flags, are `template`'s (the master patches
+    /// such a genome's wire bytes from its parent's instead of encoding it).
     ///
     /// Reproduction makes about half of each generation this way, and the
     /// full check was about 2,300 instructions per child, against a few
@@ -516,7 +519,7 @@ impl Genome {
         links: Vec<Link>,
         preference: bool,
         limits: &GenomeLimits,
-    ) -> Result<Genome, GenomeError> {
+    ) -> Result<(Genome, bool), GenomeError> {
         let same_structure = preference == (template.module_width == 3)
             && neurons == template.neurons
             && links.len() == template.links.len()
@@ -527,7 +530,7 @@ impl Genome {
                     && a.enabled == b.enabled
             });
         if !same_structure {
-            return Genome::new(neurons, links, preference, limits);
+            return Genome::new(neurons, links, preference, limits).map(|g| (g, false));
         }
         limits.check(neurons.len(), links.len())?;
         if let Some(l) = links.iter().find(|l| !l.weight.is_finite()) {
@@ -536,11 +539,12 @@ impl Genome {
                 weight: l.weight,
             });
         }
-        Ok(Genome {
+        let genome = Genome {
             neurons,
             links,
             module_width: template.module_width,
-        })
+        };
+        Ok((genome, true))
     }
 
     /// Parses and checks genome JSON. Never panics on any input.

@@ -462,13 +462,18 @@ fn new_like_answers_as_new_does() {
         let same = neurons == t.neurons()
             && links.len() == t.links().len()
             && links.iter().zip(t.links()).all(|(a, b)| {
-                (a.innovation, a.source, a.target) == (b.innovation, b.source, b.target)
+                (a.innovation, a.source, a.target, a.enabled)
+                    == (b.innovation, b.source, b.target, b.enabled)
             })
             && preference == (t.module_width() == 3);
         fast += usize::from(same);
         let expected = Genome::new(neurons.clone(), links.clone(), preference, &limits);
         refused += usize::from(expected.is_err());
         let got = Genome::new_like(&t, neurons, links, preference, &limits);
+        if let Ok((_, weights_only)) = &got {
+            assert_eq!(*weights_only, same, "case {case}: the fast path's flag");
+        }
+        let got = got.map(|(g, _)| g);
         // By their Debug text: a NaN weight in an error is not equal to itself.
         assert_eq!(format!("{got:?}"), format!("{expected:?}"), "case {case}");
     }

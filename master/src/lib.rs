@@ -9,6 +9,8 @@ pub mod client;
 pub mod evolve;
 pub mod experiment;
 #[cfg(feature = "service")]
+pub mod genomes;
+#[cfg(feature = "service")]
 pub mod metrics;
 pub mod neat;
 #[cfg(feature = "service")]

@@ -32,6 +32,7 @@ use prost::Message as _;
 use proto::{encoded, v1};
 use tokio::sync::mpsc;
 
+use crate::genomes::WireGenomes;
 use crate::neat::population::EvalResult;
 use crate::run::Run;
 
@@ -171,7 +172,8 @@ pub struct RunSlot {
     pub paused: Option<String>,
     /// The step being evaluated ([`RunSlot::generation`]).
     generation: u32,
-    genomes: Vec<prost::bytes::Bytes>,
+    /// The pending genomes' wire bytes (and their patch sources).
+    wire: WireGenomes,
     results: Vec<Option<EvalResult>>,
     received: usize,
     queue: VecDeque<Batch>,
@@ -202,6 +204,8 @@ pub struct Completed {
     /// (ascending name): stored with the step, so a worker quarantined later
     /// can be traced to the generations it touched.
     pub contributors: Vec<(String, u32)>,
+    /// The generation's wire genomes: the next one's patch sources.
+    pub wire: WireGenomes,
 }
 
 /// Counters for metrics.
@@ -300,7 +304,7 @@ impl Scheduler {
             run: None,
             paused: None,
             generation: 0,
-            genomes: Vec::new(),
+            wire: WireGenomes::default(),
             results: Vec::new(),
             received: 0,
             queue: VecDeque::new(),
@@ -315,17 +319,16 @@ impl Scheduler {
 
     /// A run's pending genomes encoded for the wire, once, in pending order
     /// (what [`Scheduler::install`] takes; the caller encodes them off the
-    /// lock, and every lease of them shares the bytes).
-    pub fn wire_pending(run: &Run) -> Vec<prost::bytes::Bytes> {
-        run.pending()
-            .into_iter()
-            .map(|(_, g)| encoded::encode_core_genome(g))
-            .collect()
+    /// lock, and every lease of them shares the bytes). After a generation
+    /// is applied, [`WireGenomes::next`] of the [`Completed::wire`] it came
+    /// with makes the same bytes with less work.
+    pub fn wire_pending(run: &Run) -> WireGenomes {
+        WireGenomes::of(run)
     }
 
-    fn prepare(slot: &mut RunSlot, run: Run, genomes: Vec<prost::bytes::Bytes>, rate: f64) {
-        slot.genomes = genomes;
-        let n = slot.genomes.len();
+    fn prepare(slot: &mut RunSlot, run: Run, wire: WireGenomes, rate: f64) {
+        slot.wire = wire;
+        let n = slot.wire.pending.len();
         slot.generation = run.step();
         slot.results = vec![None; n];
         slot.received = 0;
@@ -664,7 +667,7 @@ impl Scheduler {
             domain: v1::Domain::from(slot.domain) as i32,
             method: v1::Method::from(slot.method) as i32,
             profile: v1::Profile::from(slot.profile) as i32,
-            genomes: slot.genomes[batch.start..batch.end].to_vec(),
+            genomes: slot.wire.pending[batch.start..batch.end].to_vec(),
         };
         let generation = slot.generation;
         if batch.audit.is_some() {
@@ -1086,21 +1089,22 @@ impl Scheduler {
             *by.entry(name).or_default() += 1;
         }
         let contributors = by.into_iter().map(|(n, k)| (n.to_string(), k)).collect();
-        slot.genomes.clear();
+        let wire = std::mem::take(&mut slot.wire);
         slot.queue.clear();
         Some(Completed {
             run,
             results,
             contributors,
+            wire,
         })
     }
 
-    /// Puts a run back with its next generation pending; `genomes` is
-    /// [`Scheduler::wire_pending`] of it.
-    pub fn install(&mut self, id: u64, run: Run, genomes: Vec<prost::bytes::Bytes>) {
+    /// Puts a run back with its next generation pending; `wire` is
+    /// [`Scheduler::wire_pending`] of it, or [`WireGenomes::next`].
+    pub fn install(&mut self, id: u64, run: Run, wire: WireGenomes) {
         let rate = self.config.audit_rate;
         if let Some(slot) = self.runs.get_mut(&id) {
-            Self::prepare(slot, run, genomes, rate);
+            Self::prepare(slot, run, wire, rate);
         }
     }
 
@@ -1240,7 +1244,8 @@ mod tests {
     /// genome's position among the slot's genomes).
     fn start_of(s: &Scheduler, a: &encoded::Assign) -> usize {
         let slot = s.run(a.run_id).expect("run");
-        slot.genomes
+        slot.wire
+            .pending
             .iter()
             .position(|g| *g == a.genomes[0])
             .expect("assigned genome is the run's")
@@ -1626,7 +1631,7 @@ mod tests {
         let mut ws = vec![join(&mut s, "a", false, now), join(&mut s, "b", false, now)];
         assert!(drive(&mut s, &mut ws, now).is_some());
         // Every genome was evaluated twice, once by each name.
-        let genomes = s.run(1).unwrap().genomes.clone();
+        let genomes = s.run(1).unwrap().wire.pending.clone();
         for g in &genomes {
             let by: Vec<&str> = ws
                 .iter()
@@ -1661,11 +1666,12 @@ mod tests {
         assert_eq!(q, ["liar"]);
         assert_eq!(s.take_quarantines().len(), 1);
         assert!(s.counters.audits_disagreed >= 1 && s.counters.reevaluations >= 1);
-        let genomes = s.run(1).unwrap().genomes.clone();
+        let genomes = s.run(1).unwrap().wire.pending.clone();
         let Completed {
             run,
             results,
             contributors,
+            ..
         } = s.take_completed(1).expect("complete");
         for (g, r) in genomes.iter().zip(&results) {
             assert_eq!(

@@ -195,6 +195,48 @@ pub fn encode_core_genome(g: &common::genome::Genome) -> Bytes {
     Bytes::from(buf)
 }
 
+/// `child`'s wire bytes ([`encode_core_genome`]) made from `parent`, the
+/// bytes of a genome that differs from `child` in link weights only and has
+/// no weight equal to 0: a copy of `parent` with each link's 8 weight bytes
+/// replaced. None when `child` has a weight equal to 0 (its link would have
+/// no weight field, so the layout differs) or `parent` is not laid out as
+/// such a genome's bytes are; the caller then encodes `child`.
+///
+/// Each element is a key, a one-byte length and its body, so the walk reads
+/// two bytes per element: a link's weight is the 8 bytes before its flag
+/// field (2 bytes, written when enabled) or before its end. Encoding a
+/// genome afresh was about 1,500 instructions, and a weight mutant (about a
+/// third of each generation's new genomes) keeps everything but its weights
+/// (`docs/performance.md` section 3, seventh round).
+pub fn patch_core_genome_weights(parent: &[u8], child: &common::genome::Genome) -> Option<Bytes> {
+    const GENOME_NEURONS: u8 = (1 << 3) | 2;
+    const GENOME_LINKS: u8 = (2 << 3) | 2;
+    const LINK_WEIGHT: u8 = (4 << 3) | 1;
+    let mut out = parent.to_vec();
+    let mut at = 0;
+    for _ in child.neurons() {
+        if *out.get(at)? != GENOME_NEURONS {
+            return None;
+        }
+        at += 2 + *out.get(at + 1)? as usize;
+    }
+    for l in child.links() {
+        if l.weight == 0.0 || *out.get(at)? != GENOME_LINKS {
+            return None;
+        }
+        let body = at + 2;
+        let end = body + *out.get(at + 1)? as usize;
+        let weight = end.checked_sub(8 + 2 * usize::from(l.enabled))?;
+        if weight <= body || out.get(weight - 1) != Some(&LINK_WEIGHT) {
+            return None;
+        }
+        out.get_mut(weight..weight + 8)?
+            .copy_from_slice(&l.weight.to_le_bytes());
+        at = end;
+    }
+    (at == out.len()).then(|| Bytes::from(out))
+}
+
 impl From<v1::MasterMessage> for MasterMessage {
     /// The same message with its genomes encoded (for tests and for the
     /// rare messages that are built as `v1` ones).

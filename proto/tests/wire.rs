@@ -318,6 +318,91 @@ fn the_hand_written_genome_encoder_agrees_with_prost_on_edge_values() {
     }
 }
 
+/// A weight mutant's bytes patched from its parent's are the bytes encoded
+/// afresh, for genomes of every domain and method, weights of every size
+/// and sign, long varints, and disabled links; and the patch declines (so
+/// the genome is encoded) when the child has a zero weight or other links.
+#[test]
+fn weights_patched_into_the_parents_bytes_are_the_childs_encoding() {
+    use common::genome::{Genome, Link};
+    use proto::encoded::{encode_core_genome, patch_core_genome_weights};
+    let weights = [1.5, -2.75, 5e-324, -1e-300, f64::MAX, 0.1, -3.0, 1e-9];
+    let mut mix = Mix(11);
+    let (mut patched, mut declined) = (0, 0);
+    for &d in Domain::ALL {
+        for &m in Method::ALL {
+            for (seed, hidden) in [(1, 0), (2, 3), (3, 9), (4, 40)] {
+                let sample = sample_genome(d, m, seed, hidden);
+                let neurons = sample.neurons().to_vec();
+                let mut links: Vec<Link> = sample.links().to_vec();
+                // Long varints and disabled links, and no zero weight.
+                for (k, l) in links.iter_mut().enumerate() {
+                    l.innovation = l.innovation.wrapping_mul(1 << (7 * (k % 10)));
+                    l.enabled = k % 3 != 2;
+                    if l.weight == 0.0 {
+                        l.weight = 0.5;
+                    }
+                }
+                links.sort_by_key(|l| l.innovation);
+                links.dedup_by_key(|l| l.innovation);
+                let preference = sample.module_width() == 3;
+                let limits = GenomeLimits::default();
+                let like = |links: Vec<Link>| {
+                    Genome::new(neurons.clone(), links, preference, &limits)
+                        .expect("a valid genome")
+                };
+                let parent = like(links.clone());
+                let bytes = encode_core_genome(&parent);
+                for round in 0..4 {
+                    let mut child = links.clone();
+                    for l in child.iter_mut() {
+                        if mix.next().is_multiple_of(2) {
+                            l.weight = weights[(mix.next() % 8) as usize];
+                        }
+                    }
+                    let child = like(child);
+                    let got = patch_core_genome_weights(&bytes, &child);
+                    assert_eq!(
+                        got.as_deref(),
+                        Some(encode_core_genome(&child).as_ref()),
+                        "{d:?} {m:?} seed {seed} round {round}"
+                    );
+                    patched += 1;
+                }
+                let mut zero = |w: f64| {
+                    let mut child = links.clone();
+                    let k = (mix.next() % child.len() as u64) as usize;
+                    child[k].weight = w;
+                    like(child)
+                };
+                let (plus, minus) = (zero(0.0), zero(-0.0));
+                let fewer = like(links[..links.len() - 1].to_vec());
+                for child in [plus, minus, fewer] {
+                    assert_eq!(patch_core_genome_weights(&bytes, &child), None);
+                    declined += 1;
+                }
+                // A parent with one more link than the child is not its layout.
+                let mut more = links.clone();
+                let last = *more.last().expect("links");
+                more.extend(last.innovation.checked_add(1).map(|innovation| Link {
+                    innovation,
+                    source: last.target,
+                    target: last.target,
+                    ..last
+                }));
+                if let Ok(longer) = Genome::new(neurons.clone(), more, preference, &limits)
+                    && longer.links().len() > parent.links().len()
+                {
+                    let b = encode_core_genome(&longer);
+                    assert_eq!(patch_core_genome_weights(&b, &parent), None);
+                    declined += 1;
+                }
+            }
+        }
+    }
+    assert!(patched > 400 && declined > 290, "{patched} {declined}");
+}
+
 /// A small deterministic generator for the cases below: the splitmix64
 /// sequence from a seed, with the core's mixing step.
 struct Mix(u64);

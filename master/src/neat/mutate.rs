@@ -118,8 +118,9 @@ impl Draft {
     }
 
     /// [`Draft::finish`] for a draft made from `template` ([`Draft::of`]):
-    /// when only weights changed, only they are checked ([`Genome::new_like`]).
-    pub fn finish_like(self, template: &Genome) -> Result<Genome, GenomeError> {
+    /// when only weights changed, only they are checked, and the flag says
+    /// so ([`Genome::new_like`]).
+    pub fn finish_like(self, template: &Genome) -> Result<(Genome, bool), GenomeError> {
         let d = self.sorted();
         Genome::new_like(
             template,

@@ -325,19 +325,23 @@ impl Population {
     }
 
     /// Steps 1 to 6 of a generation: the next population, elites (with their
-    /// cached evaluations) followed by unevaluated offspring.
+    /// cached evaluations) followed by unevaluated offspring. Returns the
+    /// offspring that differ from their parent in link weights only, as
+    /// (child id, parent id) in birth order: the mutants whose neurons and
+    /// links' innovations, ends and flags are their parent's.
     pub fn reproduce(
         &mut self,
         rng: &mut RunRng,
         cfg: &NeatConfig,
         method: Method,
-    ) -> Result<(), ReproductionError> {
+    ) -> Result<Vec<(u64, u64)>, ReproductionError> {
         self.eliminate_species_without_target(rng, cfg);
         self.innovations.clear_tables();
         let mut births = Births {
             innovations: std::mem::take(&mut self.innovations),
             next_genome: self.next_genome,
             offspring: Vec::new(),
+            weight_mutants: Vec::new(),
         };
         {
             let index = self.index();
@@ -350,7 +354,7 @@ impl Population {
         self.trim_to_elites();
         self.add_offspring(births.offspring, cfg);
         self.adjust_threshold(cfg);
-        Ok(())
+        Ok(births.weight_mutants)
     }
 
     /// Step 1: species whose target is 0 are eliminated (and the statistics
@@ -481,11 +485,13 @@ impl Population {
 }
 
 /// What steps 2 and 3 produce: the offspring in birth order, with the
-/// innovation tables and the genome id counter they advanced.
+/// innovation tables and the genome id counter they advanced, and which
+/// offspring differ from their parent in link weights only.
 struct Births {
     innovations: Innovations,
     next_genome: u64,
     offspring: Vec<Individual>,
+    weight_mutants: Vec<(u64, u64)>,
 }
 
 impl Births {
@@ -636,9 +642,12 @@ impl<'a> Parents<'a> {
         let mut d = Draft::of(&p.genome);
         mutate(rng, &mut d, &mut births.innovations, self.cfg, self.mm);
         let id = births.id();
-        let genome = d
+        let (genome, weights_only) = d
             .finish_like(&p.genome)
             .map_err(|source| ReproductionError { id, source })?;
+        if weights_only {
+            births.weight_mutants.push((id, parent));
+        }
         births.push(id, genome, [Some(p.species), None]);
         Ok(())
     }

@@ -31,6 +31,7 @@ use tokio_stream::wrappers::TcpListenerStream;
 use tonic::transport::{Identity, Server, ServerTlsConfig};
 
 use crate::experiment::RunPlan;
+use crate::genomes::WireGenomes;
 use crate::run::{Run, RunState, encode_results};
 use crate::scheduler::{Completed, Scheduler, SchedulerConfig};
 use crate::store::{GenerationWrite, SnapshotWrite, StepWrite, Store, StoreError};
@@ -124,7 +125,7 @@ impl Drop for Applying<'_> {
 struct Applied {
     run: Run,
     /// The next generation's wire genomes (None: the run is done).
-    genomes: Option<Vec<prost::bytes::Bytes>>,
+    genomes: Option<WireGenomes>,
     record: Option<crate::run::GenerationRecord>,
     state: RunState,
     evaluations: u64,
@@ -381,6 +382,7 @@ impl Master {
             mut run,
             results,
             contributors,
+            wire,
         }) = taken
         else {
             return;
@@ -432,7 +434,8 @@ impl Master {
         };
         // The next generation's wire genomes, encoded here rather than
         // under the scheduler's lock.
-        let genomes = (!done).then(|| Scheduler::wire_pending(&run));
+        let genomes = (!done).then(|| WireGenomes::next(&run, &wire));
+        drop(wire);
         let applied = Applied {
             run,
             genomes,

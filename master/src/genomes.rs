@@ -1,0 +1,158 @@
+//! A run's genomes as the workers receive them: each pending genome's wire bytes, made once per generation, a weight mutant's patched from its parent's.
+//!
+//! Every genome a generation sends is encoded once ([`WireGenomes::pending`])
+//! and each lease shares those bytes. A mutant whose structure is its
+//! parent's ([`Run::weight_mutants`]) has the parent's bytes with other
+//! weights, so its bytes are the parent's copied with each link's weight
+//! replaced ([`proto::encoded::patch_core_genome_weights`]): the encoder's
+//! work for about a third of each generation's new genomes becomes a copy
+//! (`docs/performance.md` section 3, seventh round). The bytes are the same
+//! either way (`tests::patched_generations_are_the_encoded_ones`), so
+//! nothing a worker sees, and no history, depends on which way they were
+//! made. Keeping the members' bytes from one generation to the next costs
+//! only the elites' (the pending genomes' bytes are held for the leases
+//! anyway); a restored run starts without them and encodes its first
+//! generation whole.
+
+use prost::bytes::Bytes;
+use proto::encoded::{encode_core_genome, patch_core_genome_weights};
+use rustc_hash::FxHashMap;
+
+use crate::run::Run;
+
+/// One member's wire bytes, and whether every link has a weight field
+/// (no weight is 0), the layout a patch needs of a parent.
+#[derive(Debug, Clone)]
+struct Source {
+    bytes: Bytes,
+    every_weight: bool,
+}
+
+/// A run's wire genomes for one generation.
+#[derive(Debug, Default, Clone)]
+pub struct WireGenomes {
+    /// The pending genomes' bytes, in [`Run::pending`] order.
+    pub pending: Vec<Bytes>,
+    /// Every member's bytes that are known, by genome id: the next
+    /// generation's parents.
+    sources: FxHashMap<u64, Source>,
+    /// How many of `pending` were patched from a parent's bytes.
+    patched: usize,
+}
+
+impl WireGenomes {
+    /// The run's pending genomes, each encoded.
+    pub fn of(run: &Run) -> WireGenomes {
+        WireGenomes::next(run, &WireGenomes::default())
+    }
+
+    /// The run's pending genomes after a reproduction, `previous` being the
+    /// generation before's: a weight mutant of a parent whose bytes are
+    /// there is patched from them, any other genome encoded. The members
+    /// that stay on (elites) keep their bytes for the generation after.
+    pub fn next(run: &Run, previous: &WireGenomes) -> WireGenomes {
+        let parents: FxHashMap<u64, u64> = run.weight_mutants().iter().copied().collect();
+        let individuals = &run.population().individuals;
+        let mut wire = WireGenomes {
+            pending: Vec::with_capacity(individuals.len()),
+            sources: FxHashMap::with_capacity_and_hasher(individuals.len(), Default::default()),
+            patched: 0,
+        };
+        for x in individuals {
+            if x.result.is_some() {
+                if let Some(s) = previous.sources.get(&x.id) {
+                    wire.sources.insert(x.id, s.clone());
+                }
+                continue;
+            }
+            let patched = parents
+                .get(&x.id)
+                .and_then(|p| previous.sources.get(p))
+                .filter(|s| s.every_weight)
+                .and_then(|s| patch_core_genome_weights(&s.bytes, &x.genome));
+            let source = match patched {
+                // A patch succeeds only when no weight of the child is 0.
+                Some(bytes) => {
+                    wire.patched += 1;
+                    Source {
+                        bytes,
+                        every_weight: true,
+                    }
+                }
+                None => Source {
+                    bytes: encode_core_genome(&x.genome),
+                    every_weight: x.genome.links().iter().all(|l| l.weight != 0.0),
+                },
+            };
+            wire.pending.push(source.bytes.clone());
+            wire.sources.insert(x.id, source);
+        }
+        wire
+    }
+
+    /// How many pending genomes were patched from their parent's bytes.
+    pub fn patched(&self) -> usize {
+        self.patched
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use common::{Domain, Method};
+
+    use super::*;
+    use crate::neat::config::NeatConfig;
+    use crate::neat::population::EvalResult;
+
+    /// A deterministic stand-in fitness per genome, so that the runs evolve.
+    fn results(run: &Run) -> Vec<EvalResult> {
+        run.pending()
+            .iter()
+            .map(|(id, g)| EvalResult {
+                fitness: 1.0 + (g.links().len() as f64) + (*id % 7) as f64 * 0.25,
+                brain_steps: Vec::new(),
+            })
+            .collect()
+    }
+
+    /// Over generations of real reproduction, each generation's bytes made
+    /// with patches are the bytes of encoding each pending genome; most
+    /// weight mutants are patched, and a restored run (no lineage, no
+    /// sources) encodes everything.
+    #[test]
+    fn patched_generations_are_the_encoded_ones() {
+        for (k, (&d, &m)) in Domain::ALL
+            .iter()
+            .zip(Method::ALL.iter().step_by(2))
+            .enumerate()
+        {
+            let config = NeatConfig {
+                population: 60,
+                ..NeatConfig::default()
+            };
+            let mut run = Run::new(d, m, config, 17 + k as u64).expect("a run");
+            let mut wire = WireGenomes::of(&run);
+            let (mut patched, mut mutants) = (0, 0);
+            for generation in 0..12 {
+                run.next_generation(results(&run)).expect("a generation");
+                wire = WireGenomes::next(&run, &wire);
+                let encoded: Vec<Bytes> = run
+                    .pending()
+                    .iter()
+                    .map(|(_, g)| encode_core_genome(g))
+                    .collect();
+                assert_eq!(wire.pending, encoded, "{d:?} {m:?} generation {generation}");
+                patched += wire.patched();
+                mutants += run.weight_mutants().len();
+                let restored = Run::restore(run.checkpoint()).expect("restores");
+                let fresh = WireGenomes::next(&restored, &wire);
+                assert_eq!(fresh.patched(), 0);
+                assert_eq!(fresh.pending, encoded);
+            }
+            assert!(
+                patched > 0 && patched * 10 >= mutants * 8,
+                "{d:?} {m:?}: {patched} of {mutants} weight mutants patched"
+            );
+        }
+    }
+}
