@@ -547,6 +547,103 @@ impl Genome {
         Ok((genome, true))
     }
 
+    /// The genome of `links` whose neurons are `first`'s bias, inputs and
+    /// outputs plus every end of a link, taken from `first` where it has
+    /// the id, else from `second` (an id neither has is left out, and the
+    /// link is refused): a crossover child. The answer is `Genome::new`'s
+    /// for those neurons, error included (`tests/genome.rs`,
+    /// `child_of_answers_as_new_does`).
+    ///
+    /// Both parents' neurons are sorted by id, so each link end is marked
+    /// where it is found and one merge of the two lists gives the neurons
+    /// already in order (the ends were once collected, sorted and
+    /// deduplicated, and the neurons sorted again). The same walk proves
+    /// the child valid: every end was found, no link goes into an input or
+    /// the bias, the innovations ascend, the weights are finite, no pair
+    /// repeats, and `second` gave no bias or input. Then the neurons are
+    /// copies of valid ones in strictly ascending id with `first`'s one bias
+    /// and its inputs, so the structural check would pass and is not run
+    /// (it was about 2,200 instructions per child). Any other child gets the
+    /// full check, which finds its error (`docs/performance.md` section 3).
+    pub fn child_of(
+        first: &Genome,
+        second: &Genome,
+        links: Vec<Link>,
+        preference: bool,
+        limits: &GenomeLimits,
+    ) -> Result<Genome, GenomeError> {
+        let (n1, n2) = (&first.neurons[..], &second.neurons[..]);
+        // Marks on the stack for most genomes: a vector per child would be
+        // the allocation this is here to avoid.
+        let mut stack = [false; 256];
+        let mut heap;
+        let used: &mut [bool] = if n1.len() + n2.len() <= stack.len() {
+            &mut stack[..n1.len() + n2.len()]
+        } else {
+            heap = vec![false; n1.len() + n2.len()];
+            &mut heap
+        };
+        let (used1, used2) = used.split_at_mut(n1.len());
+        let (find1, find2) = (NeuronLookup::new(n1), NeuronLookup::new(n2));
+        // The kind of the neuron with `id` the child gets, marking it.
+        let mut mark = |id: u32| {
+            if let Some(k) = find1.position(n1, id) {
+                used1[k] = true;
+                Some(n1[k].kind)
+            } else if let Some(k) = find2.position(n2, id) {
+                used2[k] = true;
+                Some(n2[k].kind)
+            } else {
+                None
+            }
+        };
+        let mut valid = true;
+        let mut previous = None;
+        for l in &links {
+            let source = mark(l.source);
+            let target = mark(l.target);
+            valid &= source.is_some()
+                && matches!(target, Some(NeuronKind::Hidden | NeuronKind::Output))
+                && previous.is_none_or(|p| l.innovation > p)
+                && l.weight.is_finite();
+            previous = Some(l.innovation);
+        }
+        let mut neurons = Vec::with_capacity(n1.len().max(n2.len()));
+        let (mut i, mut j) = (0, 0);
+        loop {
+            // Parent 2's marked neurons are ids parent 1 lacks, so no id comes twice.
+            let take_first = match (n1.get(i), n2.get(j)) {
+                (None, None) => break,
+                (Some(_), None) => true,
+                (None, Some(_)) => false,
+                (Some(a), Some(b)) => a.id <= b.id,
+            };
+            if take_first {
+                if used1[i] || n1[i].kind != NeuronKind::Hidden {
+                    neurons.push(n1[i]);
+                }
+                i += 1;
+            } else {
+                if used2[j] {
+                    valid &= matches!(n2[j].kind, NeuronKind::Hidden | NeuronKind::Output);
+                    neurons.push(n2[j]);
+                }
+                j += 1;
+            }
+        }
+        if !valid
+            || limits.check(neurons.len(), links.len()).is_err()
+            || first_repeated_pair(&links).is_some()
+        {
+            return Genome::new(neurons, links, preference, limits);
+        }
+        Ok(Genome {
+            neurons,
+            links,
+            module_width: if preference { 3 } else { 2 },
+        })
+    }
+
     /// Parses and checks genome JSON. Never panics on any input.
     pub fn from_json(text: &str, limits: &GenomeLimits) -> Result<Genome, GenomeError> {
         let raw: GenomeJson =

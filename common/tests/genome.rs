@@ -482,3 +482,152 @@ fn new_like_answers_as_new_does() {
         "{fast} same structure, {refused} refused"
     );
 }
+
+/// A crossover child's neurons as crossover once gathered them: parent 1's
+/// non-hidden neurons, then each link end once, found in parent 1, else
+/// parent 2, all sorted by id.
+fn collected_ends(
+    g1: &Genome,
+    g2: &Genome,
+    links: &[common::genome::Link],
+) -> Vec<common::genome::Neuron> {
+    use common::genome::NeuronKind;
+    let mut neurons: Vec<_> = g1
+        .neurons()
+        .iter()
+        .filter(|n| n.kind != NeuronKind::Hidden)
+        .copied()
+        .collect();
+    let mut ends: Vec<u32> = links.iter().flat_map(|l| [l.source, l.target]).collect();
+    ends.sort_unstable();
+    ends.dedup();
+    for id in ends {
+        if !neurons.iter().any(|n| n.id == id)
+            && let Some(&n) = g1.neuron(id).or_else(|| g2.neuron(id))
+        {
+            neurons.push(n);
+        }
+    }
+    neurons.sort_by_key(|n| n.id);
+    neurons
+}
+
+/// `g` with the neuron `id` renumbered to `to` (its links too): a parent
+/// whose bias or input has an id the other parent lacks.
+fn renumbered(g: &Genome, id: u32, to: u32) -> Genome {
+    let neurons = g
+        .neurons()
+        .iter()
+        .map(|n| common::genome::Neuron {
+            id: if n.id == id { to } else { n.id },
+            ..*n
+        })
+        .collect();
+    let swap = |x: u32| if x == id { to } else { x };
+    let links = g
+        .links()
+        .iter()
+        .map(|l| common::genome::Link {
+            source: swap(l.source),
+            target: swap(l.target),
+            ..*l
+        })
+        .collect();
+    Genome::new(neurons, links, g.module_width() == 3, &limits()).expect("renumbered")
+}
+
+/// `Genome::child_of` gives `Genome::new`'s answer for the neurons crossover
+/// gathers (genome or error): for children of two parents of one domain and
+/// method (hidden neurons of the same id with other activations, outputs
+/// one parent lacks, 140 hidden neurons so that the marks go on the heap)
+/// and for children broken in each way its shortcut must notice: an
+/// unknown end, a link into an input or the bias, a non-finite weight,
+/// links out of order, a repeated innovation or pair, tight limits, and a
+/// parent 2 whose bias or input has an id parent 1 lacks.
+#[test]
+fn child_of_answers_as_new_does() {
+    use common::genome::{Link, NeuronKind};
+    use common::rng::RunRng;
+    let mut rng = RunRng::new(29);
+    let (mut accepted, mut refused, mut from_second) = (0, 0, 0);
+    for case in 0..3000u64 {
+        let (d, m) = (
+            Domain::ALL[case as usize % 4],
+            Method::ALL[(case / 4) as usize % 8],
+        );
+        let hidden = |k: u64| {
+            if case % 50 == 0 {
+                140
+            } else {
+                (k % 9) as usize
+            }
+        };
+        let g1 = sample_genome(d, m, case, hidden(case));
+        let mut g2 = sample_genome(d, m, case + 7000, hidden(case / 3));
+        // Every other case unbroken; the others broken in one of 13 ways.
+        let kind = if case % 2 == 0 { 0 } else { (case / 2) % 16 };
+        let fixed = |k: NeuronKind| g2.neurons().iter().find(|n| n.kind == k).map(|n| n.id);
+        match kind {
+            10 => g2 = renumbered(&g2, fixed(NeuronKind::Bias).unwrap(), 0x7fff_0000),
+            11 => g2 = renumbered(&g2, fixed(NeuronKind::Input).unwrap(), 0x7fff_0001),
+            _ => {}
+        }
+        // A pick of both parents' links, in innovation order, one per
+        // innovation and per pair, as crossover takes them.
+        let mut union: Vec<Link> = g1.links().iter().chain(g2.links()).copied().collect();
+        union.sort_by_key(|l| l.innovation);
+        let mut links: Vec<Link> = Vec::new();
+        for l in union {
+            let repeat = links.iter().any(|x| {
+                x.innovation == l.innovation || (x.source, x.target) == (l.source, l.target)
+            });
+            if !repeat && (rng.uniform() < 0.7 || kind >= 10) {
+                links.push(l);
+            }
+        }
+        if links.len() < 2 {
+            continue;
+        }
+        let mut limits = limits();
+        let k = rng.below(links.len() - 1);
+        let input = g1.inputs().next().expect("an input").id;
+        let bias = g1
+            .neurons()
+            .iter()
+            .find(|n| n.kind == NeuronKind::Bias)
+            .unwrap()
+            .id;
+        match kind {
+            1 => links[k].target = u32::MAX - 1,
+            2 => links[k].source = u32::MAX,
+            3 => links[k].target = input,
+            4 => links[k].target = bias,
+            5 => links[k].weight = f64::NAN,
+            6 => links[k].weight = f64::INFINITY,
+            7 => links.swap(k, k + 1),
+            8 => links[k + 1].innovation = links[k].innovation,
+            9 => (links[k + 1].source, links[k + 1].target) = (links[k].source, links[k].target),
+            12 => limits.max_links = links.len() - 1,
+            13 => limits.max_neurons = g1.neurons().len(),
+            _ => {}
+        }
+        let preference = g1.module_width() == 3;
+        let neurons = collected_ends(&g1, &g2, &links);
+        from_second += neurons
+            .iter()
+            .filter(|n| g1.neuron(n.id) != Some(*n))
+            .count();
+        let expected = Genome::new(neurons, links.clone(), preference, &limits);
+        let got = Genome::child_of(&g1, &g2, links, preference, &limits);
+        match &expected {
+            Ok(_) => accepted += 1,
+            Err(_) => refused += 1,
+        }
+        // By their Debug text: a NaN weight in an error is not equal to itself.
+        assert_eq!(format!("{got:?}"), format!("{expected:?}"), "case {case}");
+    }
+    assert!(
+        accepted > 1000 && refused > 1000 && from_second > 500,
+        "{accepted} accepted, {refused} refused, {from_second} neurons from parent 2"
+    );
+}

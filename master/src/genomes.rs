@@ -51,7 +51,14 @@ impl WireGenomes {
     /// there is patched from them, any other genome encoded. The members
     /// that stay on (elites) keep their bytes for the generation after.
     pub fn next(run: &Run, previous: &WireGenomes) -> WireGenomes {
-        let parents: FxHashMap<u64, u64> = run.weight_mutants().iter().copied().collect();
+        // In birth order, so by ascending child id.
+        let mutants = run.weight_mutants();
+        let parent = |id: u64| {
+            mutants
+                .binary_search_by_key(&id, |&(child, _)| child)
+                .ok()
+                .map(|k| mutants[k].1)
+        };
         let individuals = &run.population().individuals;
         let mut wire = WireGenomes {
             pending: Vec::with_capacity(individuals.len()),
@@ -65,9 +72,8 @@ impl WireGenomes {
                 }
                 continue;
             }
-            let patched = parents
-                .get(&x.id)
-                .and_then(|p| previous.sources.get(p))
+            let patched = parent(x.id)
+                .and_then(|p| previous.sources.get(&p))
                 .filter(|s| s.every_weight)
                 .and_then(|s| patch_core_genome_weights(&s.bytes, &x.genome));
             let source = match patched {

@@ -2,10 +2,8 @@
 
 use rustc_hash::FxHashMap as HashMap;
 
-use common::genome::{Genome, GenomeError, Link, Neuron, NeuronKind, NeuronLookup, PairFilter};
+use common::genome::{Genome, GenomeError, GenomeLimits, Link, PairFilter};
 use common::rng::RunRng;
-
-use super::mutate::Draft;
 
 /// Probability that a matched gene comes from parent 1 (`u <= 0.5`, `docs/spec/neat.md` 5.6).
 pub const MATCHED_FROM_FIRST: f64 = 0.5;
@@ -128,72 +126,15 @@ fn crossover_with(
             j += 1;
         }
     }
-    let neurons = child_neurons(g1, g2, &child);
     // Matched and unmatched genes were taken in ascending innovation order.
     debug_assert!(child.is_sorted_by_key(|l| l.innovation));
-    Draft {
-        neurons,
-        links: child,
-        preference: g1.module_width() == 3,
-    }
-    .finish()
-}
-
-/// The child's neurons, in id order: parent 1's bias, inputs and outputs,
-/// then every endpoint of a child link, from parent 1 where it has the id,
-/// else from parent 2 (an id neither parent has is left out, and the
-/// structural check refuses the child).
-///
-/// Both parents' neurons are sorted by id, so each link end is marked where
-/// it is found and one merge of the two lists gives the child's neurons
-/// already sorted. Before, the ends were collected, sorted and deduplicated
-/// (the sort alone was about 1,900 instructions per crossover) and the
-/// neurons sorted again by `Genome::new` (`docs/performance.md` section 3,
-/// sixth round; `tests::child_neurons_are_the_collected_ends`).
-fn child_neurons(g1: &Genome, g2: &Genome, child: &[Link]) -> Vec<Neuron> {
-    let (n1, n2) = (g1.neurons(), g2.neurons());
-    // Marks on the stack for most genomes: a vector per child would be
-    // the allocation this is here to avoid.
-    let mut stack = [false; 256];
-    let mut heap;
-    let used: &mut [bool] = if n1.len() + n2.len() <= stack.len() {
-        &mut stack[..n1.len() + n2.len()]
-    } else {
-        heap = vec![false; n1.len() + n2.len()];
-        &mut heap
-    };
-    let (used1, used2) = used.split_at_mut(n1.len());
-    let (find1, find2) = (NeuronLookup::new(n1), NeuronLookup::new(n2));
-    for id in child.iter().flat_map(|l| [l.source, l.target]) {
-        if let Some(k) = find1.position(n1, id) {
-            used1[k] = true;
-        } else if let Some(k) = find2.position(n2, id) {
-            used2[k] = true;
-        }
-    }
-    let mut neurons = Vec::with_capacity(n1.len().max(n2.len()));
-    let (mut i, mut j) = (0, 0);
-    loop {
-        // Parent 2's marked neurons are ids parent 1 lacks, so no id comes twice.
-        let take_first = match (n1.get(i), n2.get(j)) {
-            (None, None) => break,
-            (Some(_), None) => true,
-            (None, Some(_)) => false,
-            (Some(a), Some(b)) => a.id <= b.id,
-        };
-        if take_first {
-            if used1[i] || n1[i].kind != NeuronKind::Hidden {
-                neurons.push(n1[i]);
-            }
-            i += 1;
-        } else {
-            if used2[j] {
-                neurons.push(n2[j]);
-            }
-            j += 1;
-        }
-    }
-    neurons
+    Genome::child_of(
+        g1,
+        g2,
+        child,
+        g1.module_width() == 3,
+        &GenomeLimits::default(),
+    )
 }
 
 #[cfg(test)]
@@ -265,77 +206,5 @@ mod tests {
             rng.uniform();
         }
         assert!(repeats > 300, "only {repeats} cases merged a repeated pair");
-    }
-
-    /// The child's neurons as crossover gathered them before: parent 1's
-    /// non-hidden neurons, then each link end once, found in parent 1, else
-    /// parent 2, all sorted by id (stably, as `Genome::new` does).
-    fn collected_ends(g1: &Genome, g2: &Genome, child: &[Link]) -> Vec<Neuron> {
-        let mut neurons: Vec<Neuron> = g1
-            .neurons()
-            .iter()
-            .filter(|n| n.kind != NeuronKind::Hidden)
-            .copied()
-            .collect();
-        let mut ends: Vec<u32> = child.iter().flat_map(|l| [l.source, l.target]).collect();
-        ends.sort_unstable();
-        ends.dedup();
-        for id in ends {
-            if !neurons.iter().any(|n| n.id == id)
-                && let Some(&n) = g1.neuron(id).or_else(|| g2.neuron(id))
-            {
-                neurons.push(n);
-            }
-        }
-        neurons.sort_by_key(|n| n.id);
-        neurons
-    }
-
-    #[test]
-    fn child_neurons_are_the_collected_ends() {
-        // Parents of one domain and method share ids (hidden neurons of the
-        // same id but other activations, outputs one of them lacks); the
-        // child's links are a random pick of both parents' links, plus now
-        // and then a link to an id neither parent has. Past 256 neurons the
-        // marks live on the heap.
-        let mut rng = RunRng::new(23);
-        let mut from_second = 0;
-        for case in 0..1500u64 {
-            let (d, m) = (
-                Domain::ALL[case as usize % 4],
-                Method::ALL[(case / 4) as usize % 8],
-            );
-            let hidden = |k: u64| {
-                if case % 50 == 0 {
-                    140
-                } else {
-                    (k % 9) as usize
-                }
-            };
-            let g1 = sample_genome(d, m, case, hidden(case));
-            let g2 = sample_genome(d, m, case + 7000, hidden(case / 3));
-            let mut child: Vec<Link> = g1
-                .links()
-                .iter()
-                .chain(g2.links())
-                .filter(|_| rng.uniform() < 0.6)
-                .copied()
-                .collect();
-            if case % 7 == 0
-                && let Some(l) = child.first_mut()
-            {
-                l.target = u32::MAX - 1;
-            }
-            let expected = collected_ends(&g1, &g2, &child);
-            from_second += expected
-                .iter()
-                .filter(|n| g1.neuron(n.id) != Some(*n))
-                .count();
-            assert_eq!(child_neurons(&g1, &g2, &child), expected, "case {case}");
-        }
-        assert!(
-            from_second > 500,
-            "only {from_second} neurons came from parent 2"
-        );
     }
 }
