@@ -353,15 +353,16 @@ struct GenomeJson {
 /// table of positions by the id's low byte, so most lookups are one load
 /// and a compare; an id whose slot holds another neuron (or none) is looked
 /// up by binary search as [`Genome::neuron`] does, so every answer is the
-/// binary search's. Used by the structural check and by crossover.
-pub struct NeuronLookup {
+/// binary search's. Used by the structural check and by
+/// [`Genome::child_of`].
+struct NeuronLookup {
     /// Position + 1 of a neuron whose id has this low byte (0: none).
     slots: [u8; 256],
 }
 
 impl NeuronLookup {
     /// The table for `neurons`, sorted by id.
-    pub fn new(neurons: &[Neuron]) -> NeuronLookup {
+    fn new(neurons: &[Neuron]) -> NeuronLookup {
         let mut slots = [0u8; 256];
         // Positions from 255 on are left to the binary search.
         for (k, n) in neurons.iter().enumerate().take(255) {
@@ -373,7 +374,7 @@ impl NeuronLookup {
     /// The position of the neuron with `id` in `neurons` (the list this was
     /// built from).
     #[inline]
-    pub fn position(&self, neurons: &[Neuron], id: u32) -> Option<usize> {
+    fn position(&self, neurons: &[Neuron], id: u32) -> Option<usize> {
         let k = (self.slots[(id & 0xff) as usize] as usize).wrapping_sub(1);
         match neurons.get(k) {
             Some(n) if n.id == id => Some(k),
@@ -383,7 +384,7 @@ impl NeuronLookup {
 
     /// The neuron with `id` in `neurons` (the list this was built from).
     #[inline]
-    pub fn get<'a>(&self, neurons: &'a [Neuron], id: u32) -> Option<&'a Neuron> {
+    fn get<'a>(&self, neurons: &'a [Neuron], id: u32) -> Option<&'a Neuron> {
         self.position(neurons, id).map(|k| &neurons[k])
     }
 }
