@@ -363,8 +363,9 @@ impl Run {
 
     /// The pending genomes that are their parent's with other link weights
     /// (only), as (child id, parent id), parents of the generation before,
-    /// in birth order (so by ascending child id); empty after a restore. The master patches such a child's wire bytes
-    /// from its parent's (`crate::genomes`).
+    /// in birth order (so by ascending child id); empty after a restore.
+    /// The master patches such a child's wire bytes from its parent's
+    /// (`crate::genomes`).
     pub fn weight_mutants(&self) -> &[(u64, u64)] {
         &self.weight_mutants
     }

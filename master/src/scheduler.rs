@@ -312,18 +312,9 @@ impl Scheduler {
             samples: Vec::new(),
             audits_open: None,
         };
-        let genomes = Self::wire_pending(&run);
-        Self::prepare(&mut slot, run, genomes, self.config.audit_rate);
+        let wire = WireGenomes::of(&run);
+        Self::prepare(&mut slot, run, wire, self.config.audit_rate);
         self.runs.insert(id, slot);
-    }
-
-    /// A run's pending genomes encoded for the wire, once, in pending order
-    /// (what [`Scheduler::install`] takes; the caller encodes them off the
-    /// lock, and every lease of them shares the bytes). After a generation
-    /// is applied, [`WireGenomes::next`] of the [`Completed::wire`] it came
-    /// with makes the same bytes with less work.
-    pub fn wire_pending(run: &Run) -> WireGenomes {
-        WireGenomes::of(run)
     }
 
     fn prepare(slot: &mut RunSlot, run: Run, wire: WireGenomes, rate: f64) {
@@ -1100,7 +1091,9 @@ impl Scheduler {
     }
 
     /// Puts a run back with its next generation pending; `wire` is
-    /// [`Scheduler::wire_pending`] of it, or [`WireGenomes::next`].
+    /// [`WireGenomes::of`] of it, or [`WireGenomes::next`] of the
+    /// [`Completed::wire`] it came with (the caller makes them off the
+    /// lock, and every lease of them shares the bytes).
     pub fn install(&mut self, id: u64, run: Run, wire: WireGenomes) {
         let rate = self.config.audit_rate;
         if let Some(slot) = self.runs.get_mut(&id) {
@@ -1688,7 +1681,7 @@ mod tests {
             "every result has its contributor"
         );
         // Quarantined: no more work until released.
-        let next = Scheduler::wire_pending(&run);
+        let next = WireGenomes::of(&run);
         s.install(1, run, next);
         let before = ws[0].seen.len();
         s.pump(now);
