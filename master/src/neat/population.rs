@@ -340,8 +340,10 @@ impl Population {
         let mut births = Births {
             innovations: std::mem::take(&mut self.innovations),
             next_genome: self.next_genome,
-            offspring: Vec::new(),
-            weight_mutants: Vec::new(),
+            // At most a population's worth: the vectors never grow (moving
+            // every newborn so far at each doubling).
+            offspring: Vec::with_capacity(cfg.population),
+            weight_mutants: Vec::with_capacity(cfg.population),
         };
         {
             let index = self.index();
