@@ -528,7 +528,7 @@ impl<T, U> Default for SliceCodec<T, U> {
 impl<T, U> tonic::codec::Codec for SliceCodec<T, U>
 where
     T: Message + Send + 'static,
-    U: Message + Default + Send + 'static,
+    U: ReadSlice + Send + 'static,
 {
     type Encode = T;
     type Decode = U;
@@ -572,7 +572,29 @@ impl<T: Message> tonic::codec::Encoder for SizedEncoder<T> {
 #[derive(Debug, Clone, Copy)]
 pub struct SliceDecoder<U>(std::marker::PhantomData<U>);
 
-impl<U: Message + Default> tonic::codec::Decoder for SliceDecoder<U> {
+/// A message [`SliceDecoder`] reads from one contiguous slice.
+pub trait ReadSlice: Message + Default {
+    /// The message in `bytes`, as [`Message::decode`] reads it (the same
+    /// value or the same error).
+    fn read_slice(bytes: &[u8]) -> Result<Self, DecodeError> {
+        Self::decode(bytes)
+    }
+}
+
+impl ReadSlice for MasterMessage {}
+
+impl ReadSlice for WorkerMessage {
+    /// A Result as workers write it in one pass
+    /// ([`crate::results::read_canonical_result`]), anything else by prost.
+    fn read_slice(bytes: &[u8]) -> Result<Self, DecodeError> {
+        match crate::results::read_canonical_result(bytes) {
+            Some(m) => Ok(m),
+            None => Self::decode(bytes),
+        }
+    }
+}
+
+impl<U: ReadSlice> tonic::codec::Decoder for SliceDecoder<U> {
     type Item = U;
     type Error = tonic::Status;
 
@@ -582,11 +604,11 @@ impl<U: Message + Default> tonic::codec::Decoder for SliceDecoder<U> {
     ) -> Result<Option<U>, tonic::Status> {
         let n = buf.remaining();
         let decoded = if buf.chunk().len() >= n {
-            let item = U::decode(&buf.chunk()[..n]);
+            let item = U::read_slice(&buf.chunk()[..n]);
             buf.advance(n);
             item
         } else {
-            U::decode(buf.copy_to_bytes(n))
+            U::read_slice(&buf.copy_to_bytes(n))
         };
         decoded
             .map(Some)

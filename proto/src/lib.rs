@@ -13,6 +13,7 @@ pub mod convert;
 pub mod encoded;
 #[cfg(feature = "process")]
 pub mod process;
+pub mod results;
 #[cfg(feature = "process")]
 pub mod transport;
 

@@ -470,10 +470,26 @@ fn random_result(mix: &mut Mix) -> proto::v1::WorkerMessage {
 /// master's `encoded::WorkerMessage` must both refuse it or both read it,
 /// to the same fields (compared as prost's bytes, so NaN payloads and -0.0
 /// count).
+///
+/// The master reads through [`encoded::ReadSlice::read_slice`], which takes
+/// a canonical Result in one pass and leaves the rest to prost; it must
+/// answer as prost's decoding of the same type does (the same fields, or
+/// an error with the same message).
 fn both_decodings_agree(bytes: &[u8]) -> bool {
-    use proto::{encoded, v1};
+    use proto::encoded::{self, ReadSlice};
+    use proto::v1;
     let generated = v1::WorkerMessage::decode(bytes);
     let masters = encoded::WorkerMessage::decode(bytes);
+    let read = encoded::WorkerMessage::read_slice(bytes);
+    match (&masters, &read) {
+        (Ok(m), Ok(r)) => assert_eq!(
+            v1::WorkerMessage::from(m.clone()).encode_to_vec(),
+            v1::WorkerMessage::from(r.clone()).encode_to_vec(),
+            "the one-pass reading of {bytes:02x?} differs"
+        ),
+        (Err(m), Err(r)) => assert_eq!(m.to_string(), r.to_string()),
+        _ => panic!("read_slice and decode disagree on {bytes:02x?}: {masters:?} / {read:?}"),
+    }
     match (generated, masters) {
         (Ok(g), Ok(m)) => {
             assert_eq!(
@@ -498,12 +514,21 @@ fn the_masters_reading_of_results_agrees_with_prost() {
     // Evaluation (brain steps and per-environment scores without prost's
     // nested vectors). It must read every message exactly as the generated
     // code does and refuse exactly what it refuses.
+    //
+    // Every message prost writes is in the shape the master reads in one
+    // pass; so are many damaged copies (a value's byte changed), which are
+    // then compared with prost's reading too.
     let mut mix = Mix(15);
     let mut messages = 0;
     let mut refused = 0;
+    let mut damaged_one_pass = 0;
     for _ in 0..3000 {
         let bytes = random_result(&mut mix).encode_to_vec();
         assert!(both_decodings_agree(&bytes));
+        assert!(
+            proto::results::read_canonical_result(&bytes).is_some(),
+            "{bytes:02x?} not read in one pass"
+        );
         messages += 1;
         // Damaged copies: a byte changed, bytes cut off, a byte inserted.
         for _ in 0..8 {
@@ -520,8 +545,13 @@ fn the_masters_reading_of_results_agrees_with_prost() {
                 }
             }
             refused += usize::from(!both_decodings_agree(&b));
+            damaged_one_pass += usize::from(proto::results::read_canonical_result(&b).is_some());
         }
     }
+    assert!(
+        damaged_one_pass > 2000,
+        "{damaged_one_pass} damaged copies read in one pass"
+    );
     // The damage must reach both outcomes, or the comparison proves little.
     assert!(
         refused > 2000 && refused < 22000,
