@@ -644,3 +644,77 @@ fn the_masters_reading_of_results_takes_every_encoding_prost_takes() {
         assert!(!both_decodings_agree(&message));
     }
 }
+
+#[test]
+fn the_one_pass_reading_leaves_other_shapes_to_prost() {
+    // Shapes prost's encoder never writes, where the one-pass reading must
+    // decline and prost decide: a GenomeResult with its evaluation twice
+    // (prost merges the two), fields out of tag order, a field twice, a
+    // two-byte key for a known field, an index beyond u32 (prost truncates).
+    use proto::v1;
+    fn evaluation(fitness: f64, steps: &[u64], robot_steps: u64) -> Vec<u8> {
+        v1::Evaluation {
+            fitness,
+            per_env: vec![fitness],
+            brain_steps: vec![v1::BrainSteps {
+                steps: steps.to_vec(),
+            }],
+            collisions: 0,
+            robot_steps,
+        }
+        .encode_to_vec()
+    }
+    fn delimited(key: u8, body: &[u8], b: &mut Vec<u8>) {
+        b.push(key);
+        b.push(u8::try_from(body.len()).expect("short"));
+        b.extend_from_slice(body);
+    }
+    fn message(genome_result: &[u8]) -> Vec<u8> {
+        let mut result = vec![0x08, 7]; // lease_id 7
+        delimited(0x1a, genome_result, &mut result);
+        let mut m = Vec::new();
+        delimited(0x1a, &result, &mut m);
+        m
+    }
+    let (a, b) = (evaluation(1.5, &[3, 4], 0), evaluation(0.0, &[9], 120));
+    let mut twice = vec![0x08, 2];
+    delimited(0x12, &a, &mut twice);
+    delimited(0x12, &b, &mut twice);
+    let mut out_of_order = Vec::new();
+    delimited(0x12, &a, &mut out_of_order);
+    out_of_order.extend_from_slice(&[0x08, 2]);
+    let mut index_twice = vec![0x08, 2, 0x08, 3];
+    delimited(0x12, &a, &mut index_twice);
+    let mut long_key = vec![0x88, 0x00, 2]; // index, key in two bytes
+    delimited(0x12, &a, &mut long_key);
+    let mut wide_index = vec![0x08, 0x80, 0x80, 0x80, 0x80, 0x10]; // 2^32
+    delimited(0x12, &a, &mut wide_index);
+    for (name, g) in [
+        ("evaluation twice", twice),
+        ("out of order", out_of_order),
+        ("index twice", index_twice),
+        ("two-byte key", long_key),
+        ("index beyond u32", wide_index),
+    ] {
+        let m = message(&g);
+        assert!(both_decodings_agree(&m), "{name}: prost reads it");
+        assert!(
+            proto::results::read_canonical_result(&m).is_none(),
+            "{name}: read in one pass"
+        );
+    }
+    // The merge is prost's: the second evaluation's fields over the first's,
+    // its repeated fields appended.
+    let mut twice = vec![0x08, 2];
+    delimited(0x12, &a, &mut twice);
+    delimited(0x12, &b, &mut twice);
+    use proto::encoded::ReadSlice;
+    let m = proto::encoded::WorkerMessage::read_slice(&message(&twice)).expect("reads");
+    let Some(proto::encoded::WorkerBody::Result(r)) = m.body else {
+        panic!("not a result")
+    };
+    let e = r.evaluations[0].evaluation.clone().expect("an evaluation");
+    assert_eq!(e.fitness, 1.5);
+    assert_eq!(e.brain_steps, vec![vec![3, 4], vec![9]]);
+    assert_eq!(e.robot_steps, 120);
+}
