@@ -445,6 +445,86 @@ impl PairFilter {
     }
 }
 
+/// A crossover child's links as crossover gathers them (`docs/spec/neat.md`
+/// 5.6): a gene whose (source, target) pair the child already has does not
+/// become a second link but, when asked, sets that link's weight. So no
+/// pair ever repeats in it, and [`Genome::child_of`], which takes these,
+/// does not look for a repeat again (that search was about 530 instructions
+/// per child, `docs/performance.md` section 3, eighth round). The links can
+/// only be added through [`ChildLinks::add`], so the guarantee cannot be
+/// broken from outside.
+pub struct ChildLinks {
+    links: Vec<Link>,
+    pairs: ChildPairs,
+}
+
+/// Where a [`ChildLinks`]' links are found by their ends.
+// The filter's 256 bytes stay on the stack on purpose: boxing it would be
+// the allocation it is there to avoid.
+#[allow(clippy::large_enum_variant)]
+enum ChildPairs {
+    Filter(PairFilter),
+    Table(HashMap<(u32, u32), usize>),
+}
+
+impl ChildLinks {
+    /// An empty child of parents with `a` and `b` links: its pairs found with
+    /// a [`PairFilter`] when the two have at most [`PairFilter::MAX_LINKS`]
+    /// links together, else with a hash table.
+    pub fn for_parents(a: usize, b: usize) -> ChildLinks {
+        ChildLinks::new(a.max(b), a + b > PairFilter::MAX_LINKS)
+    }
+
+    /// An empty child with room for `capacity` links, its pairs found with a
+    /// hash table (`table`) or a [`PairFilter`]; both answer alike
+    /// (crossover's `the_pair_filter_child_is_the_hash_table_child`).
+    pub fn new(capacity: usize, table: bool) -> ChildLinks {
+        let pairs = if table {
+            ChildPairs::Table(HashMap::with_capacity_and_hasher(
+                2 * capacity,
+                Default::default(),
+            ))
+        } else {
+            ChildPairs::Filter(PairFilter::default())
+        };
+        ChildLinks {
+            links: Vec::with_capacity(capacity),
+            pairs,
+        }
+    }
+
+    /// `gene` as the child's next link when its pair is new; else, with
+    /// `overwrite`, its weight on the child's link of that pair.
+    #[inline]
+    pub fn add(&mut self, gene: &Link, overwrite: bool) {
+        let found = match &self.pairs {
+            ChildPairs::Filter(f) => f.find(&self.links, gene.source, gene.target),
+            ChildPairs::Table(t) => t.get(&(gene.source, gene.target)).copied(),
+        };
+        match found {
+            Some(k) => {
+                if overwrite {
+                    self.links[k].weight = gene.weight;
+                }
+            }
+            None => {
+                match &mut self.pairs {
+                    ChildPairs::Filter(f) => f.insert(gene.source, gene.target),
+                    ChildPairs::Table(t) => {
+                        t.insert((gene.source, gene.target), self.links.len());
+                    }
+                }
+                self.links.push(*gene);
+            }
+        }
+    }
+
+    /// The links so far, in the order added.
+    pub fn links(&self) -> &[Link] {
+        &self.links
+    }
+}
+
 /// The first link, in list order, whose (source, target) pair an earlier
 /// link has: its position and the earliest such link's innovation. Without
 /// a hash table, as this check runs for every genome reproduction makes:
@@ -560,8 +640,8 @@ impl Genome {
     /// already in order (the ends were once collected, sorted and
     /// deduplicated, and the neurons sorted again). The same walk proves
     /// the child valid: every end was found, no link goes into an input or
-    /// the bias, the innovations ascend, the weights are finite, no pair
-    /// repeats, and `second` gave no bias or input. Then the neurons are
+    /// the bias, the innovations ascend, the weights are finite, and
+    /// `second` gave no bias or input; no pair repeats in a [`ChildLinks`]. Then the neurons are
     /// copies of valid ones in strictly ascending id with `first`'s one bias
     /// and its inputs, so the structural check would pass and is not run
     /// (it was about 2,200 instructions per child). Any other child gets the
@@ -569,10 +649,12 @@ impl Genome {
     pub fn child_of(
         first: &Genome,
         second: &Genome,
-        links: Vec<Link>,
+        links: ChildLinks,
         preference: bool,
         limits: &GenomeLimits,
     ) -> Result<Genome, GenomeError> {
+        // No pair repeats in a `ChildLinks`.
+        let links = links.links;
         let (n1, n2) = (&first.neurons[..], &second.neurons[..]);
         // Marks on the stack for most genomes: a vector per child would be
         // the allocation this is here to avoid.
@@ -632,10 +714,7 @@ impl Genome {
                 j += 1;
             }
         }
-        if !valid
-            || limits.check(neurons.len(), links.len()).is_err()
-            || first_repeated_pair(&links).is_some()
-        {
+        if !valid || limits.check(neurons.len(), links.len()).is_err() {
             return Genome::new(neurons, links, preference, limits);
         }
         Ok(Genome {

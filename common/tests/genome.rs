@@ -542,11 +542,13 @@ fn renumbered(g: &Genome, id: u32, to: u32) -> Genome {
 /// one parent lacks, 140 hidden neurons so that the marks go on the heap)
 /// and for children broken in each way its shortcut must notice: an
 /// unknown end, a link into an input or the bias, a non-finite weight,
-/// links out of order, a repeated innovation or pair, tight limits, and a
-/// parent 2 whose bias or input has an id parent 1 lacks.
+/// links out of order, a repeated innovation, tight limits, and a parent 2
+/// whose bias or input has an id parent 1 lacks. A repeated pair cannot
+/// reach it: `ChildLinks::add` turns a gene whose pair the child has into
+/// a weight on that link, which is checked here too.
 #[test]
 fn child_of_answers_as_new_does() {
-    use common::genome::{Link, NeuronKind};
+    use common::genome::{ChildLinks, Link, NeuronKind};
     use common::rng::RunRng;
     let mut rng = RunRng::new(29);
     let (mut accepted, mut refused, mut from_second) = (0, 0, 0);
@@ -612,13 +614,32 @@ fn child_of_answers_as_new_does() {
             _ => {}
         }
         let preference = g1.module_width() == 3;
+        let mut child = ChildLinks::new(links.len(), case % 3 == 0);
+        for l in &links {
+            child.add(l, true);
+        }
+        if kind == 9 {
+            // The repeat became the weight of the link it repeats.
+            assert_eq!(child.links().len(), links.len() - 1, "case {case}");
+            assert_eq!(
+                child.links()[k].weight.to_bits(),
+                links[k + 1].weight.to_bits()
+            );
+            links = child.links().to_vec();
+        }
+        // By their Debug text: a NaN weight is not equal to itself.
+        assert_eq!(
+            format!("{:?}", child.links()),
+            format!("{links:?}"),
+            "case {case}"
+        );
         let neurons = collected_ends(&g1, &g2, &links);
         from_second += neurons
             .iter()
             .filter(|n| g1.neuron(n.id) != Some(*n))
             .count();
         let expected = Genome::new(neurons, links.clone(), preference, &limits);
-        let got = Genome::child_of(&g1, &g2, links, preference, &limits);
+        let got = Genome::child_of(&g1, &g2, child, preference, &limits);
         match &expected {
             Ok(_) => accepted += 1,
             Err(_) => refused += 1,

@@ -1,43 +1,12 @@
 //! Crossover of two parents (`docs/spec/neat.md` 5.6), copying genes so parents never change.
 
-use rustc_hash::FxHashMap as HashMap;
-
-use common::genome::{Genome, GenomeError, GenomeLimits, Link, PairFilter};
+use common::genome::{ChildLinks, Genome, GenomeError, GenomeLimits};
 use common::rng::RunRng;
 
 /// Probability that a matched gene comes from parent 1 (`u <= 0.5`, `docs/spec/neat.md` 5.6).
 pub const MATCHED_FROM_FIRST: f64 = 0.5;
 /// Probability that parent 1 dominates when the fitnesses are equal.
 pub const TIE_FIRST_DOMINANT: f64 = 0.5;
-
-/// Where the child's links are found by their ends.
-// The filter's 256 bytes stay on the stack on purpose: boxing it would be
-// the allocation it is there to avoid.
-#[allow(clippy::large_enum_variant)]
-enum Pairs {
-    Filter(PairFilter),
-    Table(HashMap<(u32, u32), usize>),
-}
-
-impl Pairs {
-    /// Where in `child` (the links added so far) a link has `gene`'s ends.
-    fn find(&self, child: &[Link], gene: &Link) -> Option<usize> {
-        match self {
-            Pairs::Filter(f) => f.find(child, gene.source, gene.target),
-            Pairs::Table(t) => t.get(&(gene.source, gene.target)).copied(),
-        }
-    }
-
-    /// Records that `gene`'s ends are the child's link at position `at`.
-    fn insert(&mut self, gene: &Link, at: usize) {
-        match self {
-            Pairs::Filter(f) => f.insert(gene.source, gene.target),
-            Pairs::Table(t) => {
-                t.insert((gene.source, gene.target), at);
-            }
-        }
-    }
-}
 
 /// The child of parent 1 (`g1`, fitness `f1`) and parent 2.
 ///
@@ -51,12 +20,12 @@ pub fn crossover(
     f2: f64,
     combine: f64,
 ) -> Result<Genome, GenomeError> {
-    let table = g1.links().len() + g2.links().len() > PairFilter::MAX_LINKS;
-    crossover_with(rng, g1, f1, g2, f2, combine, table)
+    let child = ChildLinks::for_parents(g1.links().len(), g2.links().len());
+    crossover_with(rng, g1, f1, g2, f2, combine, child)
 }
 
-/// [`crossover`], finding the child's links by their ends with a hash
-/// table (`table`) or a [`PairFilter`].
+/// [`crossover`], gathering the child's links into `child` (empty), which
+/// finds them by their ends with a hash table or a filter.
 fn crossover_with(
     rng: &mut RunRng,
     g1: &Genome,
@@ -64,7 +33,7 @@ fn crossover_with(
     g2: &Genome,
     f2: f64,
     combine: f64,
-    table: bool,
+    mut child: ChildLinks,
 ) -> Result<Genome, GenomeError> {
     let first_dominant = if f1 > f2 {
         true
@@ -75,30 +44,9 @@ fn crossover_with(
     };
     let combine = rng.uniform() < combine;
     let (a, b) = (g1.links(), g2.links());
-    let mut child: Vec<Link> = Vec::with_capacity(a.len().max(b.len()));
-    // The child's links by (source, target): a gene whose pair the child
-    // already has only sets that link's weight (when `overwrite`). Short
-    // children (most) use a filter, long ones a hash table; both answer as
-    // a table does (`tests::the_pair_filter_child_is_the_hash_table_child`).
-    let mut pairs = if table {
-        Pairs::Table(HashMap::with_capacity_and_hasher(
-            a.len() + b.len(),
-            Default::default(),
-        ))
-    } else {
-        Pairs::Filter(PairFilter::default())
-    };
-    let mut add = |gene: &Link, overwrite: bool| match pairs.find(&child, gene) {
-        Some(k) => {
-            if overwrite {
-                child[k].weight = gene.weight;
-            }
-        }
-        None => {
-            pairs.insert(gene, child.len());
-            child.push(*gene);
-        }
-    };
+    // A gene whose pair the child already has only sets that link's weight
+    // (when `overwrite`): `ChildLinks::add`.
+    let mut add = |gene, overwrite| child.add(gene, overwrite);
     let (mut i, mut j) = (0, 0);
     while i < a.len() || j < b.len() {
         if i < a.len() && j < b.len() && a[i].innovation == b[j].innovation {
@@ -127,7 +75,7 @@ fn crossover_with(
         }
     }
     // Matched and unmatched genes were taken in ascending innovation order.
-    debug_assert!(child.is_sorted_by_key(|l| l.innovation));
+    debug_assert!(child.links().is_sorted_by_key(|l| l.innovation));
     Genome::child_of(
         g1,
         g2,
@@ -140,6 +88,7 @@ fn crossover_with(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use common::genome::Link;
     use common::sample::sample_genome;
     use common::{Domain, Method};
 
@@ -193,8 +142,25 @@ mod tests {
             };
             let combine = if case % 4 < 2 { 1.0 } else { 0.0 };
             let (mut r1, mut r2) = (rng.clone(), rng.clone());
-            let by_filter = crossover_with(&mut r1, &g1, f1, &g2, f2, combine, false);
-            let by_table = crossover_with(&mut r2, &g1, f1, &g2, f2, combine, true);
+            let room = g1.links().len().max(g2.links().len());
+            let by_filter = crossover_with(
+                &mut r1,
+                &g1,
+                f1,
+                &g2,
+                f2,
+                combine,
+                ChildLinks::new(room, false),
+            );
+            let by_table = crossover_with(
+                &mut r2,
+                &g1,
+                f1,
+                &g2,
+                f2,
+                combine,
+                ChildLinks::new(room, true),
+            );
             assert_eq!(by_filter, by_table, "case {case}");
             assert_eq!(
                 r1.uniform().to_bits(),
