@@ -45,12 +45,16 @@ impl Evaluation {
 /// `min_share` of all robot-steps and more than zero: `0.0` counts the
 /// brains that acted in at least one step, `0.05` those that acted in at
 /// least 5% of them (the paper's brains-used analysis).
-pub fn brains_used(brain_steps: &[Vec<u64>], min_share: f64) -> usize {
-    let brains = brain_steps.iter().map(Vec::len).max().unwrap_or(0);
-    let total: u64 = brain_steps.iter().flatten().sum();
+pub fn brains_used<R: AsRef<[u64]>>(brain_steps: &[R], min_share: f64) -> usize {
+    let brains = brain_steps
+        .iter()
+        .map(|r| r.as_ref().len())
+        .max()
+        .unwrap_or(0);
+    let total: u64 = brain_steps.iter().flat_map(|r| r.as_ref()).sum();
     (0..brains)
         .filter(|&b| {
-            let steps: u64 = brain_steps.iter().filter_map(|r| r.get(b)).sum();
+            let steps: u64 = brain_steps.iter().filter_map(|r| r.as_ref().get(b)).sum();
             steps > 0 && steps as f64 >= min_share * total as f64
         })
         .count()

@@ -15,6 +15,7 @@
 //! ```
 
 pub mod brain;
+pub mod brain_steps;
 pub mod cppn;
 pub mod domain;
 pub mod evaluate;

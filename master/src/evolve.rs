@@ -17,7 +17,7 @@ pub fn evaluate_pending(run: &Run, profile: ProfileKind, threads: usize) -> Vec<
             .expect("evolution only makes valid genomes");
         EvalResult {
             fitness: e.fitness,
-            brain_steps: e.brain_steps,
+            brain_steps: e.brain_steps.into(),
         }
     };
     let threads = threads.max(1).min(pending.len().max(1));

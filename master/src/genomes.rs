@@ -116,7 +116,7 @@ mod tests {
             .iter()
             .map(|(id, g)| EvalResult {
                 fitness: 1.0 + (g.links().len() as f64) + (*id % 7) as f64 * 0.25,
-                brain_steps: Vec::new(),
+                brain_steps: Default::default(),
             })
             .collect()
     }

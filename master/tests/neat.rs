@@ -289,7 +289,7 @@ fn random_fitness(run: &Run, seed: u64) -> Vec<EvalResult> {
             let u = (splitmix64(id ^ seed) >> 11) as f64 / (1u64 << 53) as f64;
             EvalResult {
                 fitness: u.max(1e-7),
-                brain_steps: vec![vec![1]],
+                brain_steps: vec![vec![1]].into(),
             }
         })
         .collect()
@@ -547,4 +547,45 @@ fn mt_solves_the_dual_task_in_process() {
     .unwrap();
     let g = solved.expect("MT reaches fitness 1.0 within 300 generations");
     assert!(g < 300);
+}
+
+#[test]
+fn stored_results_keep_the_nested_brain_steps_form() {
+    // The master holds brain steps flat (common::brain_steps::BrainSteps),
+    // but result logs and checkpoints written by earlier builds hold them
+    // as Vec<Vec<u64>>: the bytes must be the nested form's, both ways.
+    use master::run::{RESULTS_MAGIC, decode_results};
+    #[derive(serde::Serialize)]
+    struct Nested {
+        fitness: f64,
+        brain_steps: Vec<Vec<u64>>,
+    }
+    let rows: Vec<Vec<Vec<u64>>> = vec![
+        vec![],
+        vec![vec![450]],
+        vec![vec![3, 0, 1 << 40]],
+        vec![vec![1, 2, 3, 4, 5, 6]],
+        vec![vec![1, 2], vec![], vec![7, 8, 9]],
+    ];
+    let results: Vec<EvalResult> = rows
+        .iter()
+        .enumerate()
+        .map(|(k, r)| EvalResult {
+            fitness: 1.0 + k as f64 / 3.0,
+            brain_steps: r.clone().into(),
+        })
+        .collect();
+    let nested: Vec<Nested> = rows
+        .iter()
+        .enumerate()
+        .map(|(k, r)| Nested {
+            fitness: 1.0 + k as f64 / 3.0,
+            brain_steps: r.clone(),
+        })
+        .collect();
+    let mut expected = RESULTS_MAGIC.to_vec();
+    expected.extend(postcard::to_allocvec(&nested).unwrap());
+    let bytes = encode_results(&results);
+    assert_eq!(bytes, expected);
+    assert_eq!(decode_results(3, &bytes).unwrap(), results);
 }

@@ -20,6 +20,7 @@
 //! workers, more than half of it allocating and freeing the nested vectors
 //! (`docs/performance.md`, section 3).
 
+use common::brain_steps::BrainSteps;
 use prost::bytes::{Buf, BufMut, Bytes};
 use prost::encoding::{DecodeContext, WireType};
 use prost::{DecodeError, Message};
@@ -328,8 +329,8 @@ pub struct Evaluation {
     pub fitness: f64,
     /// Tag 2: score per environment.
     pub per_env: SmallVec<[f64; 2]>,
-    /// Tag 3: per robot, steps per brain (`v1::BrainSteps::steps`).
-    pub brain_steps: Vec<Vec<u64>>,
+    /// Tag 3: per robot, steps per brain (`v1::BrainSteps::steps`), flat.
+    pub brain_steps: BrainSteps,
     /// Tag 4.
     pub collisions: u64,
     /// Tag 5.
@@ -344,8 +345,8 @@ impl Evaluation {
             per_env: self.per_env.to_vec(),
             brain_steps: self
                 .brain_steps
-                .iter()
-                .map(|s| v1::BrainSteps { steps: s.clone() })
+                .rows()
+                .map(|s| v1::BrainSteps { steps: s.to_vec() })
                 .collect(),
             collisions: self.collisions,
             robot_steps: self.robot_steps,
@@ -358,7 +359,12 @@ impl From<v1::Evaluation> for Evaluation {
         Evaluation {
             fitness: e.fitness,
             per_env: e.per_env.into_iter().collect(),
-            brain_steps: e.brain_steps.into_iter().map(|s| s.steps).collect(),
+            brain_steps: BrainSteps::from(
+                e.brain_steps
+                    .into_iter()
+                    .map(|s| s.steps)
+                    .collect::<Vec<_>>(),
+            ),
             collisions: e.collisions,
             robot_steps: e.robot_steps,
         }
@@ -421,7 +427,10 @@ impl Message for Evaluation {
                 // one message; so does this, keeping only its vector.
                 let mut steps = v1::BrainSteps::default();
                 message::merge(wire_type, &mut steps, buf, ctx).map_err(field("brain_steps"))?;
-                self.brain_steps.push(steps.steps);
+                self.brain_steps.start_row();
+                for v in steps.steps {
+                    self.brain_steps.push(v);
+                }
                 Ok(())
             }
             4 => uint64::merge(wire_type, &mut self.collisions, buf, ctx)

@@ -23,6 +23,7 @@
 //! Written by hand because prost has no way to read a message straight
 //! from a slice with its vectors sized in advance, and no crate does.
 
+use common::brain_steps::BrainSteps;
 use smallvec::SmallVec;
 
 use crate::encoded::{Evaluation, GenomeResult, WorkerBody, WorkerMessage, WorkerResult};
@@ -231,9 +232,16 @@ fn evaluation(bytes: &[u8], out: &mut Evaluation) -> Option<()> {
             EVAL_BRAIN_STEPS => {
                 let body = r.delimited()?;
                 if out.brain_steps.is_empty() {
-                    out.brain_steps = Vec::with_capacity(1 + r.run_of(EVAL_BRAIN_STEPS));
+                    // Room for every robot's row, each with as many values
+                    // as the first: each varint ends in its one byte below
+                    // 0x80, and so do the first row's key and length. One
+                    // robot of up to four brains stays inline.
+                    let rows = 1 + r.run_of(EVAL_BRAIN_STEPS);
+                    let first = body.iter().filter(|&&b| b < 0x80).count();
+                    out.brain_steps
+                        .reserve(rows, rows * first.saturating_sub(2));
                 }
-                out.brain_steps.push(steps(body)?);
+                steps(body, &mut out.brain_steps)?;
             }
             EVAL_COLLISIONS => out.collisions = r.varint()?,
             EVAL_ROBOT_STEPS => out.robot_steps = r.varint()?,
@@ -255,11 +263,13 @@ fn per_env(bytes: &[u8], out: &mut SmallVec<[f64; 2]>) -> Option<()> {
     Some(())
 }
 
-/// A `BrainSteps` body: empty, or its packed `steps` alone.
-fn steps(bytes: &[u8]) -> Option<Vec<u64>> {
+/// A `BrainSteps` body (empty, or its packed `steps` alone) as the next
+/// row of `out`.
+fn steps(bytes: &[u8], out: &mut BrainSteps) -> Option<()> {
+    out.start_row();
     let mut r = Reader::new(bytes);
     if r.done() {
-        return Some(Vec::new());
+        return Some(());
     }
     if r.key()? != STEPS {
         return None;
@@ -268,11 +278,9 @@ fn steps(bytes: &[u8]) -> Option<Vec<u64>> {
     if !r.done() {
         return None;
     }
-    // Each varint ends in the one byte of it below 0x80.
-    let mut out = Vec::with_capacity(packed.iter().filter(|&&b| b < 0x80).count());
     let mut p = Reader::new(packed);
     while !p.done() {
         out.push(p.varint()?);
     }
-    Some(out)
+    Some(())
 }

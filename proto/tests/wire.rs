@@ -627,7 +627,7 @@ fn the_masters_reading_of_results_takes_every_encoding_prost_takes() {
         e.per_env.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
         [0.25f64, -0.0, 3.5, 7.0].map(f64::to_bits)
     );
-    assert_eq!(e.brain_steps, vec![vec![3, 0, 1 << 40], vec![]]);
+    assert_eq!(e.brain_steps.to_vecs(), vec![vec![3, 0, 1 << 40], vec![]]);
     assert_eq!((e.collisions, e.robot_steps), (12, 450));
     // Wrong wire types are refused, as prost refuses them (Evaluation bodies).
     for bad in [
@@ -715,6 +715,6 @@ fn the_one_pass_reading_leaves_other_shapes_to_prost() {
     };
     let e = r.evaluations[0].evaluation.clone().expect("an evaluation");
     assert_eq!(e.fitness, 1.5);
-    assert_eq!(e.brain_steps, vec![vec![3, 4], vec![9]]);
+    assert_eq!(e.brain_steps.to_vecs(), vec![vec![3, 4], vec![9]]);
     assert_eq!(e.robot_steps, 120);
 }

@@ -9,6 +9,7 @@
 
 use rustc_hash::FxHashMap as HashMap;
 
+use common::brain_steps::BrainSteps;
 use common::genome::{Genome, GenomeError};
 use common::rng::RunRng;
 use common::sample::{InitialIds, initial_genome_with};
@@ -25,14 +26,15 @@ use super::speciate::{Species, closer_than, round_half_even};
 pub struct EvalResult {
     /// Fitness, finite and at least 1e-7.
     pub fitness: f64,
-    /// Per robot, steps each brain acted (for brain-use statistics).
-    pub brain_steps: Vec<Vec<u64>>,
+    /// Per robot, steps each brain acted (for brain-use statistics); stored
+    /// and serialised in the nested form.
+    pub brain_steps: BrainSteps,
 }
 
 impl EvalResult {
     /// Brains that acted in at least one step, over all robots.
     pub fn brains_used(&self) -> usize {
-        common::evaluate::brains_used(&self.brain_steps, 0.0)
+        self.brain_steps.brains_used(0.0)
     }
 }
 
