@@ -21,7 +21,8 @@ use smallvec::SmallVec;
 pub struct BrainSteps {
     /// Every row's values, row after row.
     steps: SmallVec<[u64; 4]>,
-    /// Where each row ends in `steps`.
+    /// Where each row ends in `steps`. A `u32` is enough: 2^32 values would
+    /// be 32 GiB, and the master reads messages of at most 16 MiB.
     ends: SmallVec<[u32; 2]>,
 }
 

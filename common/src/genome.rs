@@ -641,11 +641,12 @@ impl Genome {
     /// deduplicated, and the neurons sorted again). The same walk proves
     /// the child valid: every end was found, no link goes into an input or
     /// the bias, the innovations ascend, the weights are finite, and
-    /// `second` gave no bias or input; no pair repeats in a [`ChildLinks`]. Then the neurons are
-    /// copies of valid ones in strictly ascending id with `first`'s one bias
-    /// and its inputs, so the structural check would pass and is not run
-    /// (it was about 2,200 instructions per child). Any other child gets the
-    /// full check, which finds its error (`docs/performance.md` section 3).
+    /// `second` gave no bias or input; no pair repeats in a [`ChildLinks`].
+    /// Then the neurons are copies of valid ones in strictly ascending id
+    /// with `first`'s one bias and its inputs, so the structural check would
+    /// pass and is not run (it was about 2,200 instructions per child). Any
+    /// other child gets the full check, which finds its error
+    /// (`docs/performance.md` section 3).
     pub fn child_of(
         first: &Genome,
         second: &Genome,
