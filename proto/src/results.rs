@@ -235,11 +235,13 @@ fn evaluation(bytes: &[u8], out: &mut Evaluation) -> Option<()> {
                     // Room for every robot's row, each with as many values
                     // as the first: each varint ends in its one byte below
                     // 0x80, and so do the first row's key and length. One
-                    // robot of up to four brains stays inline.
+                    // robot of up to four brains stays inline. Never more
+                    // values than the body has bytes, whatever the rows
+                    // claim (a long first row then many empty ones).
                     let rows = 1 + r.run_of(EVAL_BRAIN_STEPS);
                     let first = body.iter().filter(|&&b| b < 0x80).count();
-                    out.brain_steps
-                        .reserve(rows, rows * first.saturating_sub(2));
+                    let values = rows.saturating_mul(first.saturating_sub(2));
+                    out.brain_steps.reserve(rows, values.min(bytes.len()));
                 }
                 steps(body, &mut out.brain_steps)?;
             }

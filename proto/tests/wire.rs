@@ -703,6 +703,32 @@ fn the_one_pass_reading_leaves_other_shapes_to_prost() {
             "{name}: read in one pass"
         );
     }
+    // A long first robot and many empty ones: read, and room is made for
+    // no more values than the message holds (a reservation of rows times
+    // the first row's length would be 80 GB here).
+    let n = 100_000;
+    let first = v1::BrainSteps { steps: vec![1; n] };
+    let mut e = v1::Evaluation {
+        fitness: 2.0,
+        brain_steps: vec![first],
+        ..Default::default()
+    };
+    e.brain_steps
+        .extend((0..n).map(|_| v1::BrainSteps::default()));
+    let m = v1::WorkerMessage {
+        body: Some(v1::worker_message::Body::Result(v1::Result {
+            lease_id: 1,
+            attempt: 0,
+            evaluations: vec![v1::GenomeResult {
+                index: 0,
+                evaluation: Some(e),
+            }],
+            busy_micros: 5,
+        })),
+    }
+    .encode_to_vec();
+    assert!(proto::results::read_canonical_result(&m).is_some());
+    assert!(both_decodings_agree(&m));
     // The merge is prost's: the second evaluation's fields over the first's,
     // its repeated fields appended.
     let mut twice = vec![0x08, 2];
