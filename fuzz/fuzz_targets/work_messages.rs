@@ -1,8 +1,9 @@
 //! Decoding of every Work message: arbitrary bytes as a WorkerMessage (the
 //! generated type, proto::encoded's, and read_slice, the one-pass reading
 //! the master uses: all must refuse the same inputs and read the others to
-//! the same fields) and as a MasterMessage (what a worker reads), and for a decoded Assign,
-//! every genome through the worker's wire-genome check. Never a panic.
+//! the same fields) and as a MasterMessage (what a worker reads), and for a
+//! decoded Assign, every genome through the worker's wire-genome check.
+//! Never a panic.
 #![no_main]
 
 use common::genome::GenomeLimits;
