@@ -18,6 +18,7 @@ use serde::{Deserialize, Serialize};
 
 use super::config::NeatConfig;
 use super::crossover::crossover;
+use super::index::IdIndex;
 use super::mutate::{Draft, Innovations, ModuleMutation, mutate};
 use super::speciate::{Species, closer_than, round_half_even};
 
@@ -173,12 +174,8 @@ impl Population {
         }
     }
 
-    fn index(&self) -> HashMap<u64, usize> {
-        self.individuals
-            .iter()
-            .enumerate()
-            .map(|(i, x)| (x.id, i))
-            .collect()
+    fn index(&self) -> IdIndex {
+        IdIndex::of(self.individuals.iter().map(|x| x.id))
     }
 
     /// Initialisation after generation 0 is evaluated: speciate in list
@@ -194,7 +191,7 @@ impl Population {
 
     /// The first species in individual i's search order whose
     /// representative is closer than the threshold.
-    fn compatible(&self, i: usize, index: &HashMap<u64, usize>, cfg: &NeatConfig) -> Option<usize> {
+    fn compatible(&self, i: usize, index: &IdIndex, cfg: &NeatConfig) -> Option<usize> {
         let ind = &self.individuals[i];
         search_order(&self.species, &ind.parent_species).find(|&k| {
             let rep = &self.individuals[index[&self.species[k].members[0]]].genome;
@@ -205,7 +202,7 @@ impl Population {
     /// Places individual i in the first compatible species (its parent
     /// species first), or founds a new one. `index` maps genome ids to list
     /// positions (at least those of the representatives).
-    fn speciate(&mut self, i: usize, index: &HashMap<u64, usize>, cfg: &NeatConfig) {
+    fn speciate(&mut self, i: usize, index: &IdIndex, cfg: &NeatConfig) {
         if let Some(k) = self.compatible(i, index, cfg) {
             let id = self.individuals[i].id;
             self.species[k].members.push(id);
@@ -292,7 +289,7 @@ impl Population {
 
     /// The champion's fitness: the highest Members[0] fitness (`index`:
     /// [`Population::index`]).
-    fn champion_fitness(&self, index: &HashMap<u64, usize>) -> f64 {
+    fn champion_fitness(&self, index: &IdIndex) -> f64 {
         self.species
             .iter()
             .map(|s| self.individuals[index[&s.members[0]]].fitness())
@@ -524,7 +521,7 @@ impl Births {
 /// population's, and the two ways of making a child.
 struct Parents<'a> {
     individuals: &'a [Individual],
-    index: &'a HashMap<u64, usize>,
+    index: &'a IdIndex,
     species: &'a [Species],
     /// Each species' selectable members, species in table order.
     wheels: Vec<Wheel>,
@@ -572,7 +569,7 @@ impl Wheel {
 impl<'a> Parents<'a> {
     fn new(
         p: &'a Population,
-        index: &'a HashMap<u64, usize>,
+        index: &'a IdIndex,
         cfg: &'a NeatConfig,
         mm: Option<ModuleMutation>,
     ) -> Parents<'a> {
