@@ -174,6 +174,7 @@ impl Population {
         }
     }
 
+    /// Genome ids to their places in the list as it is now.
     fn index(&self) -> IdIndex {
         IdIndex::of(self.individuals.iter().map(|x| x.id))
     }
