@@ -51,6 +51,12 @@ impl BrainSteps {
         }
     }
 
+    /// Appends `row` as a new row.
+    pub fn push_row(&mut self, row: &[u64]) {
+        self.steps.extend_from_slice(row);
+        self.ends.push(self.row_end() + row.len() as u32);
+    }
+
     /// Room for `rows` rows and `steps` values in all.
     pub fn reserve(&mut self, rows: usize, steps: usize) {
         self.ends.reserve(rows);
@@ -97,10 +103,7 @@ impl From<&[Vec<u64>]> for BrainSteps {
         let mut out = BrainSteps::new();
         out.reserve(rows.len(), rows.iter().map(Vec::len).sum());
         for r in rows {
-            out.start_row();
-            for &v in r {
-                out.push(v);
-            }
+            out.push_row(r);
         }
         out
     }

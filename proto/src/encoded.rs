@@ -359,12 +359,13 @@ impl From<v1::Evaluation> for Evaluation {
         Evaluation {
             fitness: e.fitness,
             per_env: e.per_env.into_iter().collect(),
-            brain_steps: BrainSteps::from(
-                e.brain_steps
-                    .into_iter()
-                    .map(|s| s.steps)
-                    .collect::<Vec<_>>(),
-            ),
+            brain_steps: {
+                let mut b = BrainSteps::new();
+                for s in &e.brain_steps {
+                    b.push_row(&s.steps);
+                }
+                b
+            },
             collisions: e.collisions,
             robot_steps: e.robot_steps,
         }
@@ -427,10 +428,7 @@ impl Message for Evaluation {
                 // one message; so does this, keeping only its vector.
                 let mut steps = v1::BrainSteps::default();
                 message::merge(wire_type, &mut steps, buf, ctx).map_err(field("brain_steps"))?;
-                self.brain_steps.start_row();
-                for v in steps.steps {
-                    self.brain_steps.push(v);
-                }
+                self.brain_steps.push_row(&steps.steps);
                 Ok(())
             }
             4 => uint64::merge(wire_type, &mut self.collisions, buf, ctx)
