@@ -601,16 +601,7 @@ impl Genome {
         preference: bool,
         limits: &GenomeLimits,
     ) -> Result<(Genome, bool), GenomeError> {
-        let same_structure = preference == (template.module_width == 3)
-            && neurons == template.neurons
-            && links.len() == template.links.len()
-            && links.iter().zip(&template.links).all(|(a, b)| {
-                a.innovation == b.innovation
-                    && a.source == b.source
-                    && a.target == b.target
-                    && a.enabled == b.enabled
-            });
-        if !same_structure {
+        if !template.has_structure(&neurons, &links, preference) {
             return Genome::new(neurons, links, preference, limits).map(|g| (g, false));
         }
         limits.check(neurons.len(), links.len())?;
@@ -626,6 +617,29 @@ impl Genome {
             module_width: template.module_width,
         };
         Ok((genome, true))
+    }
+
+    /// Whether `other` is this genome with other link weights (only): the
+    /// same module width, the same neurons, and links with the same
+    /// innovations, ends and flags in the same order. Such a genome's wire
+    /// bytes are this one's with each link's weight replaced, which the
+    /// master uses for the weight mutants and for the crossover children
+    /// whose genes are one parent's (`docs/performance.md` section 3).
+    pub fn same_structure(&self, other: &Genome) -> bool {
+        self.has_structure(&other.neurons, &other.links, other.module_width == 3)
+    }
+
+    /// [`Genome::same_structure`] for a genome's parts.
+    fn has_structure(&self, neurons: &[Neuron], links: &[Link], preference: bool) -> bool {
+        preference == (self.module_width == 3)
+            && neurons == &self.neurons[..]
+            && links.len() == self.links.len()
+            && links.iter().zip(&self.links).all(|(a, b)| {
+                a.innovation == b.innovation
+                    && a.source == b.source
+                    && a.target == b.target
+                    && a.enabled == b.enabled
+            })
     }
 
     /// The genome of `links` whose neurons are `first`'s bias, inputs and

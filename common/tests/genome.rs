@@ -483,6 +483,81 @@ fn new_like_answers_as_new_does() {
     );
 }
 
+/// `same_structure` holds exactly when two genomes differ in link weights
+/// only: weights changed (also to 0 and -0) keep it, in both directions, and
+/// each structural change loses it (an innovation, an end, a flag, a link
+/// fewer, a neuron's activation, the module width). The
+/// expectation is the parts compared field by field, not the method.
+#[test]
+fn same_structure_is_everything_but_the_weights() {
+    use common::genome::{Link, Neuron};
+    use common::rng::RunRng;
+    let mut rng = RunRng::new(5);
+    let (mut same, mut differ) = (0, 0);
+    for case in 0..2000u64 {
+        let (d, m) = (
+            Domain::ALL[case as usize % 4],
+            Method::ALL[(case / 4) as usize % 8],
+        );
+        let t = sample_genome(d, m, case, 1 + (case % 6) as usize);
+        let mut neurons: Vec<Neuron> = t.neurons().to_vec();
+        let mut links: Vec<Link> = t.links().to_vec();
+        let mut preference = t.module_width() == 3;
+        for l in links.iter_mut() {
+            l.weight = match rng.below(8) {
+                0 => 0.0,
+                1 => -0.0,
+                2..=4 => l.weight,
+                _ => rng.uniform() * 3.0 - 1.5,
+            };
+        }
+        let pick = rng.below(links.len());
+        match case % 8 {
+            0 => links[pick].innovation += 1_000_000,
+            1 => links[pick].enabled = !links[pick].enabled,
+            2 => {
+                links.remove(pick);
+            }
+            3 => {
+                let k = neurons.len() - 1 - rng.below(neurons.len().min(3));
+                neurons[k].activation = match neurons[k].activation {
+                    Some(common::genome::Activation::Sine) => {
+                        Some(common::genome::Activation::Gaussian)
+                    }
+                    _ => Some(common::genome::Activation::Sine),
+                };
+            }
+            4 => preference = !preference,
+            5 => {
+                let other = links[(pick + 1) % links.len()];
+                links[pick].source = other.source;
+            }
+            _ => {}
+        }
+        let Ok(g) = Genome::new(neurons, links, preference, &limits()) else {
+            continue;
+        };
+        let expected = preference == (t.module_width() == 3)
+            && g.neurons() == t.neurons()
+            && g.links().len() == t.links().len()
+            && g.links().iter().zip(t.links()).all(|(a, b)| {
+                (a.innovation, a.source, a.target, a.enabled)
+                    == (b.innovation, b.source, b.target, b.enabled)
+            });
+        assert_eq!(t.same_structure(&g), expected, "case {case}");
+        assert_eq!(g.same_structure(&t), expected, "case {case}, reversed");
+        if expected {
+            same += 1;
+        } else {
+            differ += 1;
+        }
+    }
+    assert!(
+        same > 500 && differ > 500,
+        "{same} same, {differ} different"
+    );
+}
+
 /// A crossover child's neurons as crossover once gathered them: parent 1's
 /// non-hidden neurons, then each link end once, found in parent 1, else
 /// parent 2, all sorted by id.

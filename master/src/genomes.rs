@@ -1,12 +1,14 @@
-//! A run's genomes as the workers receive them: each pending genome's wire bytes, made once per generation, a weight mutant's patched from its parent's.
+//! A run's genomes as the workers receive them: each pending genome's wire bytes, made once per generation, patched from a parent's where only weights differ.
 //!
 //! Every genome a generation sends is encoded once ([`WireGenomes::pending`])
-//! and each lease shares those bytes. A mutant whose structure is its
-//! parent's ([`Run::weight_mutants`]) has the parent's bytes with other
-//! weights, so its bytes are the parent's copied with each link's weight
-//! replaced ([`proto::encoded::patch_core_genome_weights`]): the encoder's
-//! work for about a third of each generation's new genomes becomes a copy
-//! (`docs/performance.md` section 3, seventh round). The bytes are the same
+//! and each lease shares those bytes. An offspring whose structure is a
+//! parent's ([`Run::reweighted`]: a weight mutant, or a crossover child
+//! that took every gene from one parent) has that parent's bytes with
+//! other weights, so its bytes are the parent's copied with each link's
+//! weight replaced ([`proto::encoded::patch_core_genome_weights`]): the
+//! encoder's work for nearly all of each generation's new genomes becomes
+//! a copy (`docs/performance.md` section 3, seventh and ninth rounds).
+//! The bytes are the same
 //! either way (`tests::patched_generations_are_the_encoded_ones`), so
 //! nothing a worker sees, and no history, depends on which way they were
 //! made. Keeping the members' bytes from one generation to the next costs
@@ -47,17 +49,18 @@ impl WireGenomes {
     }
 
     /// The run's pending genomes after a reproduction, `previous` being the
-    /// generation before's: a weight mutant of a parent whose bytes are
-    /// there is patched from them, any other genome encoded. The members
+    /// generation before's: an offspring that is a parent's with other
+    /// weights, the parent's bytes being there, is patched from them, any
+    /// other genome encoded. The members
     /// that stay on (elites) keep their bytes for the generation after.
     pub fn next(run: &Run, previous: &WireGenomes) -> WireGenomes {
         // In birth order, so by ascending child id.
-        let mutants = run.weight_mutants();
+        let reweighted = run.reweighted();
         let parent = |id: u64| {
-            mutants
+            reweighted
                 .binary_search_by_key(&id, |&(child, _)| child)
                 .ok()
-                .map(|k| mutants[k].1)
+                .map(|k| reweighted[k].1)
         };
         let individuals = &run.population().individuals;
         let mut wire = WireGenomes {
@@ -123,8 +126,9 @@ mod tests {
 
     /// Over generations of real reproduction, each generation's bytes made
     /// with patches are the bytes of encoding each pending genome; most
-    /// weight mutants are patched, and a restored run (no lineage, no
-    /// sources) encodes everything.
+    /// offspring that are a parent's with other weights are patched, among
+    /// them crossover children, and a restored run (no lineage, no sources)
+    /// encodes everything.
     #[test]
     fn patched_generations_are_the_encoded_ones() {
         for (k, (&d, &m)) in Domain::ALL
@@ -138,7 +142,7 @@ mod tests {
             };
             let mut run = Run::new(d, m, config, 17 + k as u64).expect("a run");
             let mut wire = WireGenomes::of(&run);
-            let (mut patched, mut mutants) = (0, 0);
+            let (mut patched, mut reweighted, mut crossed) = (0, 0, 0);
             for generation in 0..12 {
                 run.next_generation(results(&run)).expect("a generation");
                 wire = WireGenomes::next(&run, &wire);
@@ -149,16 +153,26 @@ mod tests {
                     .collect();
                 assert_eq!(wire.pending, encoded, "{d:?} {m:?} generation {generation}");
                 patched += wire.patched();
-                mutants += run.weight_mutants().len();
+                reweighted += run.reweighted().len();
+                let individuals = &run.population().individuals;
+                crossed += run
+                    .reweighted()
+                    .iter()
+                    .filter(|(child, _)| {
+                        let x = individuals.iter().find(|x| x.id == *child);
+                        x.expect("a pending child").parent_species[1].is_some()
+                    })
+                    .count();
                 let restored = Run::restore(run.checkpoint()).expect("restores");
                 let fresh = WireGenomes::next(&restored, &wire);
                 assert_eq!(fresh.patched(), 0);
                 assert_eq!(fresh.pending, encoded);
             }
             assert!(
-                patched > 0 && patched * 10 >= mutants * 8,
-                "{d:?} {m:?}: {patched} of {mutants} weight mutants patched"
+                patched > 0 && patched * 10 >= reweighted * 8,
+                "{d:?} {m:?}: {patched} of {reweighted} reweighted offspring patched"
             );
+            assert!(crossed > 0, "{d:?} {m:?}: no crossover child reweighted");
         }
     }
 }

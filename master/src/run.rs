@@ -241,11 +241,11 @@ pub struct Run {
     generation: u32,
     initialised: bool,
     best_fitness: f64,
-    /// The pending offspring that differ from their parent in link weights
+    /// The pending offspring that differ from a parent in link weights
     /// only, as (child id, parent id): what the last reproduction reported
     /// ([`Population::reproduce`]). Not part of the state: a restored run
     /// starts without it, and only the wire encoding looks at it.
-    weight_mutants: Vec<(u64, u64)>,
+    reweighted: Vec<(u64, u64)>,
 }
 
 impl Run {
@@ -268,7 +268,7 @@ impl Run {
             generation: 0,
             initialised: false,
             best_fitness: 0.0,
-            weight_mutants: Vec::new(),
+            reweighted: Vec::new(),
         })
     }
 
@@ -355,19 +355,20 @@ impl Run {
             self.initialised = true;
             None
         };
-        self.weight_mutants =
-            self.population
-                .reproduce(&mut self.rng, &self.config, self.method)?;
+        self.reweighted = self
+            .population
+            .reproduce(&mut self.rng, &self.config, self.method)?;
         Ok(record)
     }
 
-    /// The pending genomes that are their parent's with other link weights
-    /// (only), as (child id, parent id), parents of the generation before,
+    /// The pending genomes that are a parent's with other link weights
+    /// (only): weight mutants and most crossover children. As (child id,
+    /// parent id), parents of the generation before,
     /// in birth order (so by ascending child id); empty after a restore.
     /// The master patches such a child's wire bytes from its parent's
     /// (`crate::genomes`).
-    pub fn weight_mutants(&self) -> &[(u64, u64)] {
-        &self.weight_mutants
+    pub fn reweighted(&self) -> &[(u64, u64)] {
+        &self.reweighted
     }
 
     /// Generations completed.
@@ -486,7 +487,7 @@ impl Run {
             generation: c.generation,
             initialised: c.initialised,
             best_fitness: c.best_fitness,
-            weight_mutants: Vec::new(),
+            reweighted: Vec::new(),
         })
     }
 

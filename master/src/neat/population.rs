@@ -326,9 +326,10 @@ impl Population {
 
     /// Steps 1 to 6 of a generation: the next population, elites (with their
     /// cached evaluations) followed by unevaluated offspring. Returns the
-    /// offspring that differ from their parent in link weights only, as
-    /// (child id, parent id) in birth order: the mutants whose neurons and
-    /// links' innovations, ends and flags are their parent's.
+    /// offspring that differ from a parent in link weights only, as
+    /// (child id, parent id) in birth order: the mutants and crossover
+    /// children whose neurons and links' innovations, ends and flags are
+    /// that parent's ([`Genome::same_structure`]).
     pub fn reproduce(
         &mut self,
         rng: &mut RunRng,
@@ -343,7 +344,7 @@ impl Population {
             // At most a population's worth: the vectors never grow (moving
             // every newborn so far at each doubling).
             offspring: Vec::with_capacity(cfg.population),
-            weight_mutants: Vec::with_capacity(cfg.population),
+            reweighted: Vec::with_capacity(cfg.population),
         };
         {
             let index = self.index();
@@ -356,7 +357,7 @@ impl Population {
         self.trim_to_elites();
         self.add_offspring(births.offspring, cfg);
         self.adjust_threshold(cfg);
-        Ok(births.weight_mutants)
+        Ok(births.reweighted)
     }
 
     /// Step 1: species whose target is 0 are eliminated (and the statistics
@@ -488,12 +489,12 @@ impl Population {
 
 /// What steps 2 and 3 produce: the offspring in birth order, with the
 /// innovation tables and the genome id counter they advanced, and which
-/// offspring differ from their parent in link weights only.
+/// offspring differ from a parent in link weights only.
 struct Births {
     innovations: Innovations,
     next_genome: u64,
     offspring: Vec<Individual>,
-    weight_mutants: Vec<(u64, u64)>,
+    reweighted: Vec<(u64, u64)>,
 }
 
 impl Births {
@@ -648,7 +649,7 @@ impl<'a> Parents<'a> {
             .finish_like(&p.genome)
             .map_err(|source| ReproductionError { id, source })?;
         if weights_only {
-            births.weight_mutants.push((id, parent));
+            births.reweighted.push((id, parent));
         }
         births.push(id, genome, [Some(p.species), None]);
         Ok(())
@@ -673,6 +674,13 @@ impl<'a> Parents<'a> {
             self.cfg.combine_disjoint_excess,
         )
         .map_err(|source| ReproductionError { id, source })?;
+        // Most children take every gene from one parent (the populations
+        // converge in structure), and then differ from it in weights only.
+        if a.genome.same_structure(&genome) {
+            births.reweighted.push((id, p1));
+        } else if b.genome.same_structure(&genome) {
+            births.reweighted.push((id, p2));
+        }
         births.push(id, genome, [Some(a.species), Some(b.species)]);
         Ok(())
     }
