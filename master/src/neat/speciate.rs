@@ -33,9 +33,15 @@ pub fn closer_than(a: &Genome, b: &Genome, cfg: &NeatConfig, threshold: f64) -> 
 
 /// The distance's sum in its fixed order, returned early (the partial sum)
 /// once it is at or above `stop` (never, for NaN).
+///
+/// The lists are walked by taking their last genes off (`split_last`), so
+/// the loop has no index to check against the lengths: about a third
+/// fewer instructions per gene than indexing from the end, for the same
+/// additions in the same order (`tests::the_walk_sums_as_the_spec_reads`,
+/// `docs/performance.md` section 3, ninth round).
 #[inline(always)]
 fn walk(a: &Genome, b: &Genome, cfg: &NeatConfig, stop: f64) -> f64 {
-    let (a, b) = (a.links(), b.links());
+    let (mut a, mut b) = (a.links(), b.links());
     let top = |l: &[common::genome::Link]| l.last().map_or(0, |x| x.innovation);
     let (top_a, top_b) = (top(a), top(b));
     let unmatched = |id: u64, other_top: u64| {
@@ -45,29 +51,26 @@ fn walk(a: &Genome, b: &Genome, cfg: &NeatConfig, stop: f64) -> f64 {
             cfg.disjoint_coefficient
         }
     };
-    let (mut i, mut j) = (a.len(), b.len());
     let mut d = 0.0;
-    loop {
-        match (i, j) {
-            (0, 0) => return d,
-            (0, rest) | (rest, 0) => return d + rest as f64 * cfg.disjoint_coefficient,
-            _ => {}
-        }
+    while let (Some((x, rest_a)), Some((y, rest_b))) = (a.split_last(), b.split_last()) {
         if d >= stop {
             return d;
         }
-        let (x, y) = (&a[i - 1], &b[j - 1]);
         if x.innovation == y.innovation {
             d += cfg.weight_coefficient * (x.weight - y.weight).abs();
-            i -= 1;
-            j -= 1;
+            (a, b) = (rest_a, rest_b);
         } else if x.innovation > y.innovation {
             d += unmatched(x.innovation, top_b);
-            i -= 1;
+            a = rest_a;
         } else {
             d += unmatched(y.innovation, top_a);
-            j -= 1;
+            b = rest_b;
         }
+    }
+    // One list is empty: the other's rest in one addition (none when both are).
+    match a.len() + b.len() {
+        0 => d,
+        rest => d + rest as f64 * cfg.disjoint_coefficient,
     }
 }
 
@@ -214,6 +217,88 @@ mod tests {
             below > 5_000 && not_below > 5_000,
             "{below} below, {not_below} not"
         );
+    }
+
+    /// The distance as `docs/spec/neat.md` 5.7 reads, written plainly (the
+    /// walk before it took genes off the slices): indices from the ends,
+    /// every term added in order, the rest of one list in one addition.
+    fn spec_distance(a: &Genome, b: &Genome, cfg: &NeatConfig) -> f64 {
+        let (a, b) = (a.links(), b.links());
+        let top_a = a.last().map_or(0, |x| x.innovation);
+        let top_b = b.last().map_or(0, |x| x.innovation);
+        let (mut i, mut j) = (a.len(), b.len());
+        let mut d = 0.0;
+        loop {
+            match (i, j) {
+                (0, 0) => return d,
+                (0, rest) | (rest, 0) => return d + rest as f64 * cfg.disjoint_coefficient,
+                _ => {}
+            }
+            let (x, y) = (&a[i - 1], &b[j - 1]);
+            if x.innovation == y.innovation {
+                d += cfg.weight_coefficient * (x.weight - y.weight).abs();
+                i -= 1;
+                j -= 1;
+            } else if x.innovation > y.innovation {
+                d += if x.innovation > top_b {
+                    cfg.excess_coefficient
+                } else {
+                    cfg.disjoint_coefficient
+                };
+                i -= 1;
+            } else {
+                d += if y.innovation > top_a {
+                    cfg.excess_coefficient
+                } else {
+                    cfg.disjoint_coefficient
+                };
+                j -= 1;
+            }
+        }
+    }
+
+    /// `distance` is the spec's sum bit for bit on random pairs: shared,
+    /// dropped and re-weighted genes, excess on either side, an empty list,
+    /// and coefficients that make an empty rest's product matter (an
+    /// infinite disjoint coefficient times 0 would be NaN).
+    #[test]
+    fn the_walk_sums_as_the_spec_reads() {
+        let mut rng = common::rng::RunRng::new(33);
+        let base = common::sample::sample_genome(Domain::DualTask, Method::OneModule, 9, 12);
+        let variant = |rng: &mut common::rng::RunRng| {
+            let keep = rng.uniform();
+            let mut links = Vec::new();
+            for l in base.links() {
+                if rng.uniform() < keep {
+                    let weight = rng.uniform() * 6.0 - 3.0;
+                    links.push(Link { weight, ..*l });
+                }
+            }
+            with(&base, links)
+        };
+        let configs = [
+            NeatConfig::default(),
+            NeatConfig {
+                excess_coefficient: 0.7,
+                disjoint_coefficient: 1.3,
+                weight_coefficient: 0.37,
+                ..Default::default()
+            },
+            NeatConfig {
+                disjoint_coefficient: f64::INFINITY,
+                ..Default::default()
+            },
+        ];
+        let mut nonzero = 0;
+        for _ in 0..3_000 {
+            let (a, b) = (variant(&mut rng), variant(&mut rng));
+            for cfg in &configs {
+                let (got, want) = (distance(&a, &b, cfg), spec_distance(&a, &b, cfg));
+                assert_eq!(got.to_bits(), want.to_bits(), "{got} against {want}");
+                nonzero += usize::from(want != 0.0);
+            }
+        }
+        assert!(nonzero > 5_000, "{nonzero} non-zero distances");
     }
 
     #[test]
