@@ -223,14 +223,20 @@ impl Population {
         let fit = |id: &u64| self.individuals[index[id]].fitness();
         let age = |id: &u64| self.individuals[index[id]].age;
         // Each member's (fitness, age) looked up once, not at every comparison.
-        let mut keyed: Vec<(f64, u32, u64)> = Vec::new();
+        let mut keyed: Vec<(u64, u32, usize, u64)> = Vec::new();
         for s in self.species.iter_mut() {
             keyed.clear();
-            keyed.extend(s.members.iter().map(|id| (fit(id), age(id), *id)));
-            // Stable: ties in (fitness, age) keep their previous order.
-            keyed.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+            keyed.extend(
+                s.members
+                    .iter()
+                    .enumerate()
+                    .map(|(place, id)| (descending(fit(id)), age(id), place, *id)),
+            );
+            // Ties in (fitness, age) keep their previous order: the place
+            // makes every key distinct, so an unstable sort is the stable one.
+            keyed.sort_unstable();
             s.members.clear();
-            s.members.extend(keyed.iter().map(|k| k.2));
+            s.members.extend(keyed.iter().map(|k| k.3));
         }
         let champion = self.champion_fitness(&index);
         let mut stagnation_seen = false;
@@ -485,6 +491,18 @@ impl Population {
             .sum::<f64>()
             / self.individuals.len() as f64
     }
+}
+
+/// A fitness as an integer that orders as `b.total_cmp(&a)` orders `a`
+/// before `b` (highest first, NaNs by sign at the ends): `f64::total_cmp`'s
+/// own mapping of the bits to a signed order, made unsigned and reversed.
+/// A species' members are sorted on integer keys, which compare in one
+/// instruction where the float comparison and its tie-break were a call
+/// each (`docs/performance.md` section 3, ninth round).
+fn descending(fitness: f64) -> u64 {
+    let bits = fitness.to_bits() as i64;
+    let ordered = bits ^ (((bits >> 63) as u64) >> 1) as i64;
+    !((ordered as u64) ^ (1 << 63))
 }
 
 /// What steps 2 and 3 produce: the offspring in birth order, with the
@@ -751,6 +769,53 @@ impl<'a> Parents<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Sorting on `descending` keys and the place is the stable sort by
+    /// `b.total_cmp(a)` then age: members drawn from a few fitness values
+    /// (many ties), both zeros, NaNs of both signs, infinities, subnormals.
+    #[test]
+    fn integer_keys_sort_members_as_the_stable_float_sort_does() {
+        let mut rng = RunRng::new(12);
+        let values = [
+            0.0,
+            -0.0,
+            f64::NAN,
+            -f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::MIN_POSITIVE / 4.0,
+            -f64::MIN_POSITIVE / 4.0,
+            1e-7,
+            0.5,
+            0.5f64.next_up(),
+            -3.0,
+        ];
+        for n in [0, 1, 2, 5, 20, 40, 300] {
+            for _ in 0..50 {
+                let members: Vec<(f64, u32, u64)> = (0..n as u64)
+                    .map(|id| {
+                        let f = if rng.uniform() < 0.7 {
+                            values[rng.below(values.len())]
+                        } else {
+                            rng.uniform()
+                        };
+                        (f, rng.below(3) as u32, 1000 + id)
+                    })
+                    .collect();
+                let mut want = members.clone();
+                want.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+                let mut keyed: Vec<(u64, u32, usize, u64)> = members
+                    .iter()
+                    .enumerate()
+                    .map(|(place, m)| (descending(m.0), m.1, place, m.2))
+                    .collect();
+                keyed.sort_unstable();
+                let got: Vec<u64> = keyed.iter().map(|k| k.3).collect();
+                let want: Vec<u64> = want.iter().map(|m| m.2).collect();
+                assert_eq!(got, want, "{members:?}");
+            }
+        }
+    }
 
     #[test]
     fn elite_asexual_and_sexual_counts_for_t_1_to_13() {
