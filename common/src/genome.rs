@@ -297,6 +297,11 @@ pub struct Genome {
     links: Vec<Link>,
     /// Outputs per module, K: 3 when the outputs have preference roles, else 2.
     module_width: usize,
+    /// Every hidden neuron is an end of a link: a function of the parts,
+    /// worked out when they are checked, so that a crossover child with
+    /// this genome's structure can be given this genome's neurons
+    /// ([`Genome::reweighted_child`]).
+    hidden_are_ends: bool,
 }
 
 /// The JSON form of a neuron (docs/genome.md).
@@ -556,6 +561,36 @@ fn first_repeated_pair(links: &[Link]) -> Option<(usize, u64)> {
         .min()
 }
 
+/// Whether every hidden neuron (of `neurons`, sorted by id) is the source or
+/// the target of one of `links`.
+fn every_hidden_is_an_end(neurons: &[Neuron], links: &[Link]) -> bool {
+    if neurons.iter().all(|n| n.kind != NeuronKind::Hidden) {
+        return true;
+    }
+    let lookup = NeuronLookup::new(neurons);
+    // On the stack for most genomes, as in `Genome::child_of`: workers
+    // check every genome they decode.
+    let mut stack = [false; 256];
+    let mut heap;
+    let ends: &mut [bool] = if neurons.len() <= stack.len() {
+        &mut stack[..neurons.len()]
+    } else {
+        heap = vec![false; neurons.len()];
+        &mut heap
+    };
+    for l in links {
+        for id in [l.source, l.target] {
+            if let Some(k) = lookup.position(neurons, id) {
+                ends[k] = true;
+            }
+        }
+    }
+    neurons
+        .iter()
+        .zip(ends.iter())
+        .all(|(n, &end)| n.kind != NeuronKind::Hidden || end)
+}
+
 impl Genome {
     /// Builds a genome from parts, checking everything [`Genome::from_json`] checks
     /// except the JSON labels. K is 3 when `preference` is set.
@@ -571,12 +606,14 @@ impl Genome {
         if !neurons.is_sorted_by_key(|n| n.id) {
             neurons.sort_by_key(|n| n.id);
         }
-        let g = Genome {
+        let mut g = Genome {
             neurons,
             links,
             module_width: if preference { 3 } else { 2 },
+            hidden_are_ends: false,
         };
         g.check_structure(limits)?;
+        g.hidden_are_ends = every_hidden_is_an_end(&g.neurons, &g.links);
         Ok(g)
     }
 
@@ -615,6 +652,8 @@ impl Genome {
             neurons,
             links,
             module_width: template.module_width,
+            // The same neurons and the same ends.
+            hidden_are_ends: template.hidden_are_ends,
         };
         Ok((genome, true))
     }
@@ -736,6 +775,43 @@ impl Genome {
             neurons,
             links,
             module_width: if preference { 3 } else { 2 },
+            // Only the marked (link end) hidden neurons were taken.
+            hidden_are_ends: true,
+        })
+    }
+
+    /// [`Genome::child_of`]`(first, _, links, first's module width, limits)`
+    /// when `links` are `first`'s links with other weights (the same
+    /// innovations, ends and flags in the same order), as for most
+    /// crossover children: then the child's neurons are `first`'s, since
+    /// its link ends are `first`'s and every hidden neuron of `first` is
+    /// one of them, and every check `child_of` makes holds because it held
+    /// for `first`. Otherwise, or when `first` has a hidden neuron that is
+    /// no link's end (which `child_of` would leave out), the links come
+    /// back for `child_of`. The answer is `child_of`'s (`tests/genome.rs`,
+    /// `reweighted_child_answers_as_child_of_does`); it costs a comparison
+    /// of the links where `child_of` marked every end and merged the
+    /// neurons (`docs/performance.md` section 3, ninth round).
+    // The declined links go back by value for `child_of`, as they came:
+    // boxing them would be an allocation per declined child.
+    #[allow(clippy::result_large_err)]
+    pub fn reweighted_child(
+        first: &Genome,
+        links: ChildLinks,
+        limits: &GenomeLimits,
+    ) -> Result<Genome, ChildLinks> {
+        let same = first.hidden_are_ends
+            && links.links.len() == first.links.len()
+            && limits.check(first.neurons.len(), first.links.len()).is_ok()
+            && first.has_structure(&first.neurons, &links.links, first.module_width == 3);
+        if !same {
+            return Err(links);
+        }
+        Ok(Genome {
+            neurons: first.neurons.clone(),
+            links: links.links,
+            module_width: first.module_width,
+            hidden_are_ends: true,
         })
     }
 

@@ -558,6 +558,112 @@ fn same_structure_is_everything_but_the_weights() {
     );
 }
 
+/// `reweighted_child` gives `child_of`'s child whenever it answers, and it
+/// answers exactly for parent 1's links with other weights (taken from
+/// parent 2's matching genes or drawn): not for a link fewer or more, a
+/// flag changed, limits parent 1 does not meet, or a parent 1 with a hidden
+/// neuron that is no link's end (which `child_of` leaves out).
+#[test]
+fn reweighted_child_answers_as_child_of_does() {
+    use common::genome::{Activation, ChildLinks, Link, Neuron, NeuronKind};
+    use common::rng::RunRng;
+    let mut rng = RunRng::new(41);
+    let mut answered = 0;
+    for case in 0..2000u64 {
+        let (d, m) = (
+            Domain::ALL[case as usize % 4],
+            Method::ALL[(case / 4) as usize % 8],
+        );
+        let mut g1 = sample_genome(d, m, case, (case % 9) as usize);
+        let g2 = sample_genome(d, m, case + 9000, (case % 5) as usize);
+        let kind = case % 7;
+        if kind == 4 {
+            // A hidden neuron no link reaches.
+            let mut neurons = g1.neurons().to_vec();
+            let id = neurons.iter().map(|n| n.id).max().unwrap() + 1;
+            neurons.push(Neuron {
+                id,
+                kind: NeuronKind::Hidden,
+                activation: Some(Activation::Sine),
+                input: None,
+            });
+            let links = g1.links().to_vec();
+            g1 = Genome::new(neurons, links, g1.module_width() == 3, &limits()).unwrap();
+        }
+        if kind == 4 || kind == 6 {
+            // Parent 1 a weight mutant (new_like's fast path keeps the fact).
+            let mut links = g1.links().to_vec();
+            links[0].weight = -links[0].weight;
+            let neurons = g1.neurons().to_vec();
+            let (mutant, fast) =
+                Genome::new_like(&g1, neurons, links, g1.module_width() == 3, &limits()).unwrap();
+            assert!(fast, "case {case}");
+            g1 = mutant;
+        }
+        let mut links: Vec<Link> = g1
+            .links()
+            .iter()
+            .map(|l| {
+                let matched = g2.links().iter().find(|x| x.innovation == l.innovation);
+                let weight = match (matched, rng.below(3)) {
+                    (Some(x), 0) => x.weight,
+                    (_, 1) => rng.uniform() * 3.0 - 1.5,
+                    _ => l.weight,
+                };
+                Link { weight, ..*l }
+            })
+            .collect();
+        let mut limits = limits();
+        let k = rng.below(links.len());
+        match kind {
+            1 => {
+                links.remove(k);
+            }
+            2 => {
+                let top = links.last().unwrap().innovation;
+                let extra = g2.links().iter().find(|x| {
+                    x.innovation > top
+                        && !links
+                            .iter()
+                            .any(|l| (l.source, l.target) == (x.source, x.target))
+                });
+                let Some(extra) = extra else { continue };
+                links.push(*extra);
+            }
+            3 => links[k].enabled = !links[k].enabled,
+            5 => limits.max_neurons = g1.neurons().len() - 1,
+            _ => {}
+        }
+        let gathered = |table: bool| {
+            let mut child = ChildLinks::new(links.len(), table);
+            for l in &links {
+                child.add(l, true);
+            }
+            child
+        };
+        let preference = g1.module_width() == 3;
+        let want = Genome::child_of(&g1, &g2, gathered(case % 2 == 0), preference, &limits);
+        match Genome::reweighted_child(&g1, gathered(case % 3 == 0), &limits) {
+            Ok(child) => {
+                assert!(
+                    matches!(kind, 0 | 6),
+                    "case {case}: answered for kind {kind}"
+                );
+                assert_eq!(Ok(child), want, "case {case}");
+                answered += 1;
+            }
+            Err(back) => {
+                assert!(
+                    !matches!(kind, 0 | 6),
+                    "case {case}: declined parent 1's structure"
+                );
+                assert_eq!(back.links(), &links[..], "case {case}: the links come back");
+            }
+        }
+    }
+    assert!(answered > 400, "{answered} answered");
+}
+
 /// A crossover child's neurons as crossover once gathered them: parent 1's
 /// non-hidden neurons, then each link end once, found in parent 1, else
 /// parent 2, all sorted by id.

@@ -252,7 +252,7 @@ fn crossover_of_one_and_three_modules_is_valid_both_ways() {
             (&g3, 0.5, &g1, 0.7),
             (&g1, 0.6, &g3, 0.6),
         ] {
-            let c = crossover(&mut rng, a, fa, b, fb, 0.1).unwrap();
+            let (c, _) = crossover(&mut rng, a, fa, b, fb, 0.1).unwrap();
             c.validate_for(Domain::DualTask, Method::MmR).unwrap();
             // All of parent 1's outputs survive.
             for o in a.output_ids() {

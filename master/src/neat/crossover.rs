@@ -8,7 +8,9 @@ pub const MATCHED_FROM_FIRST: f64 = 0.5;
 /// Probability that parent 1 dominates when the fitnesses are equal.
 pub const TIE_FIRST_DOMINANT: f64 = 0.5;
 
-/// The child of parent 1 (`g1`, fitness `f1`) and parent 2.
+/// The child of parent 1 (`g1`, fitness `f1`) and parent 2, and whether it
+/// is parent 1 with other weights ([`Genome::same_structure`]), as most
+/// children are: each gene came from parent 1, or matched one of its genes.
 ///
 /// Draws: the tie test (only when f1 == f2), the combine flag (`u <
 /// combine`), then one draw per matched gene in innovation order.
@@ -19,7 +21,7 @@ pub fn crossover(
     g2: &Genome,
     f2: f64,
     combine: f64,
-) -> Result<Genome, GenomeError> {
+) -> Result<(Genome, bool), GenomeError> {
     let child = ChildLinks::for_parents(g1.links().len(), g2.links().len());
     crossover_with(rng, g1, f1, g2, f2, combine, child)
 }
@@ -34,7 +36,7 @@ fn crossover_with(
     f2: f64,
     combine: f64,
     mut child: ChildLinks,
-) -> Result<Genome, GenomeError> {
+) -> Result<(Genome, bool), GenomeError> {
     let first_dominant = if f1 > f2 {
         true
     } else if f2 > f1 {
@@ -76,13 +78,16 @@ fn crossover_with(
     }
     // Matched and unmatched genes were taken in ascending innovation order.
     debug_assert!(child.links().is_sorted_by_key(|l| l.innovation));
-    Genome::child_of(
-        g1,
-        g2,
-        child,
-        g1.module_width() == 3,
-        &GenomeLimits::default(),
-    )
+    // A child with parent 1's structure is parent 1's neurons with the new
+    // links; any other is made from both parents' neurons. When parent 1
+    // has a hidden neuron that is no link's end, `child_of` leaves it out,
+    // so the child is not parent 1's structure either way.
+    let limits = GenomeLimits::default();
+    match Genome::reweighted_child(g1, child, &limits) {
+        Ok(genome) => Ok((genome, true)),
+        Err(child) => Genome::child_of(g1, g2, child, g1.module_width() == 3, &limits)
+            .map(|genome| (genome, false)),
+    }
 }
 
 #[cfg(test)]
@@ -120,9 +125,10 @@ mod tests {
         // Parents that share (source, target) pairs under different
         // innovations, with equal and unequal fitness and both combine
         // settings: the filter and the table must give the same child and
-        // leave the generator in the same state.
+        // leave the generator in the same state. The flag must say whether
+        // the child is parent 1 with other weights.
         let mut rng = RunRng::new(11);
-        let mut repeats = 0;
+        let (mut repeats, mut reweighted) = (0, 0);
         for case in 0..600u64 {
             let (d, m) = (
                 Domain::ALL[case as usize % 4],
@@ -167,10 +173,16 @@ mod tests {
                 r2.uniform().to_bits(),
                 "case {case}"
             );
-            let child = by_table.expect("valid parents make a valid child");
+            let (child, like_first) = by_table.expect("valid parents make a valid child");
+            assert_eq!(like_first, g1.same_structure(&child), "case {case}");
+            reweighted += usize::from(like_first);
             repeats += usize::from(child.links().len() < g1.links().len() + g2.links().len());
             rng.uniform();
         }
         assert!(repeats > 300, "only {repeats} cases merged a repeated pair");
+        assert!(
+            reweighted > 60,
+            "only {reweighted} children were parent 1's structure"
+        );
     }
 }

@@ -683,7 +683,7 @@ impl<'a> Parents<'a> {
     ) -> Result<(), ReproductionError> {
         let (a, b) = (self.individual(p1), self.individual(p2));
         let id = births.id();
-        let genome = crossover(
+        let (genome, like_first) = crossover(
             rng,
             &a.genome,
             a.fitness(),
@@ -694,7 +694,7 @@ impl<'a> Parents<'a> {
         .map_err(|source| ReproductionError { id, source })?;
         // Most children take every gene from one parent (the populations
         // converge in structure), and then differ from it in weights only.
-        if a.genome.same_structure(&genome) {
+        if like_first {
             births.reweighted.push((id, p1));
         } else if b.genome.same_structure(&genome) {
             births.reweighted.push((id, p2));
