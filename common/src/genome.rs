@@ -786,9 +786,9 @@ impl Genome {
     /// crossover children: then the child's neurons are `first`'s, since
     /// its link ends are `first`'s and every hidden neuron of `first` is
     /// one of them, and every check `child_of` makes holds because it held
-    /// for `first`. Otherwise, or when `first` has a hidden neuron that is
-    /// no link's end (which `child_of` would leave out), the links come
-    /// back for `child_of`. The answer is `child_of`'s (`tests/genome.rs`,
+    /// for `first`, but the weights', which are checked here. Otherwise, or
+    /// when `first` has a hidden neuron that is no link's end (which
+    /// `child_of` would leave out), the links come back for `child_of`. The answer is `child_of`'s (`tests/genome.rs`,
     /// `reweighted_child_answers_as_child_of_does`); it costs a comparison
     /// of the links where `child_of` marked every end and merged the
     /// neurons (`docs/performance.md` section 3, ninth round).
@@ -803,7 +803,8 @@ impl Genome {
         let same = first.hidden_are_ends
             && links.links.len() == first.links.len()
             && limits.check(first.neurons.len(), first.links.len()).is_ok()
-            && first.has_structure(&first.neurons, &links.links, first.module_width == 3);
+            && first.has_structure(&first.neurons, &links.links, first.module_width == 3)
+            && links.links.iter().all(|l| l.weight.is_finite());
         if !same {
             return Err(links);
         }

@@ -559,10 +559,11 @@ fn same_structure_is_everything_but_the_weights() {
 }
 
 /// `reweighted_child` gives `child_of`'s child whenever it answers, and it
-/// answers exactly for parent 1's links with other weights (taken from
-/// parent 2's matching genes or drawn): not for a link fewer or more, a
-/// flag changed, limits parent 1 does not meet, or a parent 1 with a hidden
-/// neuron that is no link's end (which `child_of` leaves out).
+/// answers exactly for parent 1's links with other finite weights (taken
+/// from parent 2's matching genes or drawn): not for a link fewer or more,
+/// a flag changed, limits parent 1 does not meet, a NaN or infinite weight,
+/// or a parent 1 with a hidden neuron that is no link's end (which
+/// `child_of` leaves out).
 #[test]
 fn reweighted_child_answers_as_child_of_does() {
     use common::genome::{Activation, ChildLinks, Link, Neuron, NeuronKind};
@@ -576,7 +577,7 @@ fn reweighted_child_answers_as_child_of_does() {
         );
         let mut g1 = sample_genome(d, m, case, (case % 9) as usize);
         let g2 = sample_genome(d, m, case + 9000, (case % 5) as usize);
-        let kind = case % 7;
+        let kind = case % 8;
         if kind == 4 {
             // A hidden neuron no link reaches.
             let mut neurons = g1.neurons().to_vec();
@@ -632,6 +633,7 @@ fn reweighted_child_answers_as_child_of_does() {
             }
             3 => links[k].enabled = !links[k].enabled,
             5 => limits.max_neurons = g1.neurons().len() - 1,
+            7 => links[k].weight = [f64::NAN, f64::INFINITY][rng.below(2)],
             _ => {}
         }
         let gathered = |table: bool| {
@@ -657,7 +659,12 @@ fn reweighted_child_answers_as_child_of_does() {
                     !matches!(kind, 0 | 6),
                     "case {case}: declined parent 1's structure"
                 );
-                assert_eq!(back.links(), &links[..], "case {case}: the links come back");
+                // By their Debug text: a NaN weight is not equal to itself.
+                assert_eq!(
+                    format!("{:?}", back.links()),
+                    format!("{links:?}"),
+                    "case {case}: the links come back"
+                );
             }
         }
     }
