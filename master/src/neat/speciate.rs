@@ -35,7 +35,7 @@ pub fn closer_than(a: &Genome, b: &Genome, cfg: &NeatConfig, threshold: f64) -> 
 /// once it is at or above `stop` (never, for NaN).
 ///
 /// The lists are walked by taking their last genes off (`split_last`), so
-/// the loop has no index to check against the lengths: about a third
+/// the loop has no index to check against the lengths: about 30%
 /// fewer instructions per gene than indexing from the end, for the same
 /// additions in the same order (`tests::the_walk_sums_as_the_spec_reads`,
 /// `docs/performance.md` section 3, ninth round).
