@@ -225,16 +225,10 @@ impl Population {
         // Each member's (fitness, age) looked up once, not at every comparison.
         let mut keyed: Vec<(u64, u32, usize, u64)> = Vec::new();
         for s in self.species.iter_mut() {
-            keyed.clear();
-            keyed.extend(
-                s.members
-                    .iter()
-                    .enumerate()
-                    .map(|(place, id)| (descending(fit(id)), age(id), place, *id)),
+            rank(
+                &mut keyed,
+                s.members.iter().map(|id| (fit(id), age(id), *id)),
             );
-            // Ties in (fitness, age) keep their previous order: the place
-            // makes every key distinct, so an unstable sort is the stable one.
-            keyed.sort_unstable();
             s.members.clear();
             s.members.extend(keyed.iter().map(|k| k.3));
         }
@@ -505,6 +499,21 @@ fn descending(fitness: f64) -> u64 {
     !((ordered as u64) ^ (1 << 63))
 }
 
+/// Ranks (fitness, age, id) triples into `keyed` (scratch, reused across
+/// species; the ids are `k.3` in order): fitness highest first by
+/// `total_cmp`, then the younger, ties in both keeping their order, as a
+/// stable sort keeps them. The place in the input makes every key
+/// distinct, so the unstable sort is the stable one.
+fn rank(keyed: &mut Vec<(u64, u32, usize, u64)>, members: impl Iterator<Item = (f64, u32, u64)>) {
+    keyed.clear();
+    keyed.extend(
+        members
+            .enumerate()
+            .map(|(place, (fitness, age, id))| (descending(fitness), age, place, id)),
+    );
+    keyed.sort_unstable();
+}
+
 /// What steps 2 and 3 produce: the offspring in birth order, with the
 /// innovation tables and the genome id counter they advanced, and which
 /// offspring differ from a parent in link weights only.
@@ -770,7 +779,7 @@ impl<'a> Parents<'a> {
 mod tests {
     use super::*;
 
-    /// Sorting on `descending` keys and the place is the stable sort by
+    /// `rank` (on `descending` keys and the place) is the stable sort by
     /// `b.total_cmp(a)` then age: members drawn from a few fitness values
     /// (many ties), both zeros, NaNs of both signs, infinities, subnormals.
     #[test]
@@ -804,12 +813,8 @@ mod tests {
                     .collect();
                 let mut want = members.clone();
                 want.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
-                let mut keyed: Vec<(u64, u32, usize, u64)> = members
-                    .iter()
-                    .enumerate()
-                    .map(|(place, m)| (descending(m.0), m.1, place, m.2))
-                    .collect();
-                keyed.sort_unstable();
+                let mut keyed = vec![(0, 0, 0, 0)];
+                rank(&mut keyed, members.iter().copied());
                 let got: Vec<u64> = keyed.iter().map(|k| k.3).collect();
                 let want: Vec<u64> = want.iter().map(|m| m.2).collect();
                 assert_eq!(got, want, "{members:?}");
