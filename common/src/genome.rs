@@ -153,6 +153,38 @@ pub struct Link {
     pub enabled: bool,
 }
 
+/// The weights of a list of links, and nothing else of them, to change:
+/// what a weight mutation sees ([`Genome::reweighted`]).
+pub struct Weights<'a>(&'a mut [Link]);
+
+impl<'a> Weights<'a> {
+    /// The weights of `links`.
+    pub fn of(links: &'a mut [Link]) -> Weights<'a> {
+        Weights(links)
+    }
+
+    /// How many weights (links) there are.
+    pub fn len(&self) -> usize {
+        self.0.len()
+    }
+
+    /// Whether there are none.
+    pub fn is_empty(&self) -> bool {
+        self.0.is_empty()
+    }
+
+    /// The weight of link `i`, in the links' order. Panics when `i` is out
+    /// of range, as indexing does.
+    pub fn get_mut(&mut self, i: usize) -> &mut f64 {
+        &mut self.0[i].weight
+    }
+
+    /// Every weight, in the links' order.
+    pub fn iter_mut(&mut self) -> impl Iterator<Item = &mut f64> {
+        self.0.iter_mut().map(|l| &mut l.weight)
+    }
+}
+
 /// Limits on genome size, so that hostile input cannot exhaust memory or time.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct GenomeLimits {
@@ -813,6 +845,37 @@ impl Genome {
             links: links.links,
             module_width: first.module_width,
             hidden_are_ends: true,
+        })
+    }
+
+    /// This genome with link weights changed by `change`, which is given
+    /// the weights and nothing else, so the structure stays this genome's:
+    /// a weight mutant. The answer is [`Genome::new_like`]'s for this
+    /// genome's parts with those weights, error included (the limits, then
+    /// the first weight that is not finite), and it is known to be this
+    /// genome reweighted without comparing the parts (`tests/genome.rs`,
+    /// `reweighted_answers_as_new_like_does`). The comparison was about 400
+    /// instructions per mutant (`docs/performance.md` section 3, tenth
+    /// round).
+    pub fn reweighted(
+        &self,
+        limits: &GenomeLimits,
+        change: impl FnOnce(&mut Weights<'_>),
+    ) -> Result<Genome, GenomeError> {
+        let mut links = self.links.clone();
+        change(&mut Weights::of(&mut links));
+        limits.check(self.neurons.len(), links.len())?;
+        if let Some(l) = links.iter().find(|l| !l.weight.is_finite()) {
+            return Err(GenomeError::NonFiniteWeight {
+                innovation: l.innovation,
+                weight: l.weight,
+            });
+        }
+        Ok(Genome {
+            neurons: self.neurons.clone(),
+            links,
+            module_width: self.module_width,
+            hidden_are_ends: self.hidden_are_ends,
         })
     }
 

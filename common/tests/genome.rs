@@ -840,3 +840,76 @@ fn child_of_answers_as_new_does() {
         "{accepted} accepted, {refused} refused, {from_second} neurons from parent 2"
     );
 }
+
+/// `Genome::reweighted` gives `Genome::new`'s answer (and `new_like`'s, with
+/// the flag) for the template's parts with the weights the change wrote,
+/// error included: a weight that is not finite (the first one named), or
+/// limits the template's counts do not meet.
+#[test]
+fn reweighted_answers_as_new_like_does() {
+    use common::genome::Weights;
+    use common::rng::RunRng;
+    let mut rng = RunRng::new(8);
+    let (mut made, mut refused) = (0, 0);
+    for case in 0..2000u64 {
+        let (d, m) = (
+            Domain::ALL[case as usize % 4],
+            Method::ALL[(case / 4) as usize % 8],
+        );
+        let t = sample_genome(d, m, case, (case % 6) as usize);
+        let mut limits = GenomeLimits::default();
+        match case % 7 {
+            0 => limits.max_links = t.links().len() - 1,
+            1 => limits.max_neurons = t.neurons().len() - 1,
+            2 => limits.max_links = t.links().len(),
+            _ => {}
+        }
+        let n = t.links().len();
+        let mut weights: Vec<f64> = t.links().iter().map(|l| l.weight).collect();
+        for w in weights.iter_mut() {
+            if rng.uniform() < 0.5 {
+                *w = rng.uniform() * 6.0 - 3.0;
+            }
+        }
+        match case % 5 {
+            0 => weights[rng.below(n)] = f64::NAN,
+            1 => {
+                weights[rng.below(n)] = f64::INFINITY;
+                weights[rng.below(n)] = f64::NEG_INFINITY;
+            }
+            _ => {}
+        }
+        let mut links = t.links().to_vec();
+        for (l, &w) in links.iter_mut().zip(&weights) {
+            l.weight = w;
+        }
+        let preference = t.module_width() == 3;
+        let expected = Genome::new(t.neurons().to_vec(), links.clone(), preference, &limits);
+        let like = Genome::new_like(&t, t.neurons().to_vec(), links, preference, &limits);
+        let got = t.reweighted(&limits, |x: &mut Weights<'_>| {
+            assert_eq!(x.len(), n);
+            for (i, w) in x.iter_mut().enumerate() {
+                *w = weights[i];
+            }
+            if n > 1 {
+                *x.get_mut(n - 1) = weights[n - 1];
+            }
+        });
+        if let Ok((_, weights_only)) = &like {
+            assert!(weights_only, "case {case}: the template's structure");
+        }
+        let like = like.map(|(g, _)| g);
+        // By their Debug text: a NaN weight in an error is not equal to itself.
+        assert_eq!(format!("{got:?}"), format!("{expected:?}"), "case {case}");
+        assert_eq!(format!("{got:?}"), format!("{like:?}"), "case {case}");
+        if got.is_ok() {
+            made += 1;
+        } else {
+            refused += 1;
+        }
+    }
+    assert!(
+        made > 500 && refused > 500,
+        "{made} made, {refused} refused"
+    );
+}

@@ -6,7 +6,7 @@
 use std::collections::HashMap;
 
 use common::evaluate::build_minds;
-use common::genome::{Genome, GenomeLimits, Link, NeuronKind};
+use common::genome::{Genome, GenomeLimits, Link, NeuronKind, Weights};
 use common::profile::Corrected;
 use common::rng::{RunRng, splitmix64};
 use common::sample::{InitialIds, initial_genome};
@@ -15,7 +15,8 @@ use master::evolve::{evaluate_pending, evolve};
 use master::neat::config::{NeatConfig, OperatorWeights};
 use master::neat::crossover::crossover;
 use master::neat::mutate::{
-    Draft, Innovations, ModuleMutation, add_link, add_node, module_mutation, mutate_weights,
+    Draft, Innovations, ModuleMutation, add_link, add_node, module_gate_open, module_mutation,
+    mutant, mutate, mutate_weights,
 };
 use master::neat::population::EvalResult;
 use master::run::{GenerationRecord, Run, encode_results};
@@ -270,7 +271,7 @@ fn weight_mutation_keeps_weights_in_range() {
     let mut rng = RunRng::new(4);
     let mut d = Draft::of(&g);
     for _ in 0..500 {
-        mutate_weights(&mut rng, &mut d, &cfg);
+        mutate_weights(&mut rng, &mut Weights::of(&mut d.links), &cfg);
     }
     assert!(d.links.iter().all(|l| l.weight.abs() <= 1.5));
     assert!(
@@ -279,6 +280,69 @@ fn weight_mutation_keeps_weights_in_range() {
             .zip(g.links())
             .any(|(a, b)| a.weight != b.weight)
     );
+}
+
+#[test]
+fn mutant_answers_as_mutate_and_finish_like_do() {
+    // Parents of every shape: evolved with the structural operators
+    // boosted, for a method without modules and the three MM methods (whose
+    // gate decides whether the module mutation is in the roulette).
+    let cfg = NeatConfig {
+        population: 40,
+        target_species_min: 3,
+        target_species_max: 5,
+        operators: OperatorWeights {
+            weights: 0.4,
+            add_link: 0.2,
+            add_node: 0.2,
+            module: 0.2,
+        },
+        ..NeatConfig::default()
+    };
+    let (mut reweighted, mut structural, mut gates) = (0, 0, [0; 2]);
+    for (k, method) in [Method::OneModule, Method::MmP, Method::MmR, Method::MmD]
+        .into_iter()
+        .enumerate()
+    {
+        let domain = Domain::DualTask;
+        let mm = ModuleMutation::of(method);
+        let mut run = Run::new(domain, method, cfg.clone(), 90 + k as u64).unwrap();
+        let mut inn = Innovations::new(1 << 20);
+        for generation in 0..12 {
+            for (i, (_, parent)) in run.pending().into_iter().enumerate() {
+                // The gate written as the spec reads: H + 1 >= O.
+                let d = Draft::of(parent);
+                let plain = d.hidden() + 1 >= d.output_ids().len();
+                assert_eq!(module_gate_open(&d), plain);
+                gates[plain as usize] += 1;
+                let seed = splitmix64((generation << 16 | i) as u64 ^ k as u64);
+                let (mut rng_a, mut inn_a) = (RunRng::new(seed), inn.clone());
+                let mut d = Draft::of(parent);
+                mutate(&mut rng_a, &mut d, &mut inn_a, &cfg, mm);
+                let a = d.finish_like(parent).unwrap();
+                let (mut rng_b, mut inn_b) = (RunRng::new(seed), inn.clone());
+                let b = mutant(&mut rng_b, parent, &mut inn_b, &cfg, mm).unwrap();
+                assert_eq!(a, b, "generation {generation}, parent {i}");
+                assert_eq!(inn_a, inn_b);
+                assert_eq!(rng_a.uniform().to_bits(), rng_b.uniform().to_bits());
+                if a.1 {
+                    reweighted += 1;
+                } else {
+                    structural += 1;
+                }
+                inn = inn_a;
+            }
+            inn.clear_tables();
+            let results = random_fitness(&run, 5);
+            run.next_generation(results).unwrap();
+        }
+    }
+    // Both paths, and both sides of the gate, were taken often.
+    assert!(
+        reweighted > 500 && structural > 500,
+        "{reweighted}, {structural}"
+    );
+    assert!(gates[0] > 50 && gates[1] > 50, "{gates:?}");
 }
 
 /// A random fitness landscape: each genome id's fitness is a fixed pseudo-random number.

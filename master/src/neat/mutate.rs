@@ -8,7 +8,9 @@
 
 use rustc_hash::FxHashMap as HashMap;
 
-use common::genome::{Activation, Genome, GenomeError, GenomeLimits, Link, Neuron, NeuronKind};
+use common::genome::{
+    Activation, Genome, GenomeError, GenomeLimits, Link, Neuron, NeuronKind, Weights,
+};
 use common::rng::RunRng;
 use serde::{Deserialize, Serialize};
 
@@ -198,7 +200,21 @@ impl ModuleMutation {
 
 /// The module-mutation gate (`docs/spec/neat.md` section 4): `H + 1 >= O`.
 pub fn module_gate_open(d: &Draft) -> bool {
-    d.hidden() + 1 >= d.output_ids().len()
+    gate_open(&d.neurons)
+}
+
+/// [`module_gate_open`] for a list of neurons: hidden and output neurons
+/// counted, without collecting the output ids.
+fn gate_open(neurons: &[Neuron]) -> bool {
+    let (mut hidden, mut outputs) = (0, 0);
+    for n in neurons {
+        match n.kind {
+            NeuronKind::Hidden => hidden += 1,
+            NeuronKind::Output => outputs += 1,
+            _ => {}
+        }
+    }
+    hidden + 1 >= outputs
 }
 
 /// The operator the roulette picked.
@@ -214,17 +230,17 @@ pub enum Operator {
     Module,
 }
 
-/// Applies exactly one operator to `d` (`docs/spec/neat.md` 5.5) and returns it.
-pub fn mutate(
+/// The operator roulette (`docs/spec/neat.md` 5.5), one draw; `gate` is
+/// whether the module-mutation gate is open (only asked for MM methods).
+fn choose(
     rng: &mut RunRng,
-    d: &mut Draft,
-    inn: &mut Innovations,
+    gate: impl FnOnce() -> bool,
     cfg: &NeatConfig,
     mm: Option<ModuleMutation>,
 ) -> Operator {
     let o = &cfg.operators;
     let module = match mm {
-        Some(_) if module_gate_open(d) => o.module,
+        Some(_) if gate() => o.module,
         _ => 0.0,
     };
     // [add node, add module, add link, delete link, delete neuron, weights, MM(P), MM(R), MM(D), module deletion]
@@ -238,31 +254,91 @@ pub fn mutate(
         o.add_node, 0.0, o.add_link, 0.0, 0.0, o.weights, mmp, mmr, mmd, 0.0,
     ];
     match roulette(rng, &weights) {
-        0 => {
+        0 => Operator::AddNode,
+        2 => Operator::AddLink,
+        6..=8 => Operator::Module,
+        _ => Operator::Weights,
+    }
+}
+
+/// Applies `op` to `d` and returns what it did: an add link that finds no
+/// new pair mutates the weights instead, and says so.
+fn apply(
+    rng: &mut RunRng,
+    d: &mut Draft,
+    inn: &mut Innovations,
+    cfg: &NeatConfig,
+    mm: Option<ModuleMutation>,
+    op: Operator,
+) -> Operator {
+    match op {
+        Operator::AddNode => {
             add_node(rng, d, inn);
             Operator::AddNode
         }
-        2 => {
-            if !add_link(rng, d, inn, cfg) {
-                mutate_weights(rng, d, cfg);
+        Operator::AddLink => {
+            if add_link(rng, d, inn, cfg) {
+                Operator::AddLink
+            } else {
+                mutate_weights(rng, &mut Weights::of(&mut d.links), cfg);
+                Operator::Weights
             }
-            Operator::AddLink
         }
-        6..=8 => {
+        Operator::Module => {
             let kind = mm.expect("an MM weight is only set for MM methods");
             module_mutation(rng, d, inn, kind, cfg.new_link_range);
             Operator::Module
         }
-        _ => {
-            mutate_weights(rng, d, cfg);
+        Operator::Weights => {
+            mutate_weights(rng, &mut Weights::of(&mut d.links), cfg);
             Operator::Weights
         }
     }
 }
 
+/// Applies exactly one operator to `d` (`docs/spec/neat.md` 5.5) and
+/// returns what it did ([`Operator::Weights`] also for an add link that
+/// found no new pair and mutated the weights instead).
+pub fn mutate(
+    rng: &mut RunRng,
+    d: &mut Draft,
+    inn: &mut Innovations,
+    cfg: &NeatConfig,
+    mm: Option<ModuleMutation>,
+) -> Operator {
+    let op = choose(rng, || module_gate_open(d), cfg, mm);
+    apply(rng, d, inn, cfg, mm, op)
+}
+
+/// A mutant of `parent`: [`mutate`] on its draft, then
+/// [`Draft::finish_like`], with the same draws and the same answer. When
+/// the roulette picks the weights, the mutant is made by
+/// [`Genome::reweighted`], which is known to be `parent` with other weights
+/// without comparing it with `parent` (`tests/neat.rs`,
+/// `mutant_answers_as_mutate_and_finish_like_do`). The flag says whether
+/// the mutant is `parent` with other weights only.
+pub fn mutant(
+    rng: &mut RunRng,
+    parent: &Genome,
+    inn: &mut Innovations,
+    cfg: &NeatConfig,
+    mm: Option<ModuleMutation>,
+) -> Result<(Genome, bool), GenomeError> {
+    match choose(rng, || gate_open(parent.neurons()), cfg, mm) {
+        Operator::Weights => parent
+            .reweighted(&GenomeLimits::default(), |w| mutate_weights(rng, w, cfg))
+            .map(|g| (g, true)),
+        op => {
+            let mut d = Draft::of(parent);
+            apply(rng, &mut d, inn, cfg, mm, op);
+            d.finish_like(parent)
+        }
+    }
+}
+
 /// A weight mutation: the scheme roulette, then that scheme's draws (`docs/spec/neat.md` 5.5).
-pub fn mutate_weights(rng: &mut RunRng, d: &mut Draft, cfg: &NeatConfig) {
-    if d.links.is_empty() {
+pub fn mutate_weights(rng: &mut RunRng, w: &mut Weights<'_>, cfg: &NeatConfig) {
+    if w.is_empty() {
         return;
     }
     let range = cfg.weight_range;
@@ -271,29 +347,29 @@ pub fn mutate_weights(rng: &mut RunRng, d: &mut Draft, cfg: &NeatConfig) {
     };
     let reset = |rng: &mut RunRng, w: &mut f64| *w = 2.0 * range * rng.uniform() - range;
     let per_link =
-        |rng: &mut RunRng, d: &mut Draft, p: f64, change: &dyn Fn(&mut RunRng, &mut f64)| {
+        |rng: &mut RunRng, w: &mut Weights<'_>, p: f64, change: &dyn Fn(&mut RunRng, &mut f64)| {
             let mut hit = false;
-            for l in d.links.iter_mut() {
+            for x in w.iter_mut() {
                 if rng.uniform() < p {
-                    change(rng, &mut l.weight);
+                    change(rng, x);
                     hit = true;
                 }
             }
             if !hit {
-                let i = rng.below(d.links.len());
-                change(rng, &mut d.links[i].weight);
+                let i = rng.below(w.len());
+                change(rng, w.get_mut(i));
             }
         };
-    let single = |rng: &mut RunRng, d: &mut Draft, change: &dyn Fn(&mut RunRng, &mut f64)| {
-        let i = rng.below(d.links.len());
-        change(rng, &mut d.links[i].weight);
+    let single = |rng: &mut RunRng, w: &mut Weights<'_>, change: &dyn Fn(&mut RunRng, &mut f64)| {
+        let i = rng.below(w.len());
+        change(rng, w.get_mut(i));
     };
     match roulette(rng, &SCHEME_WEIGHTS) {
-        0 => per_link(rng, d, JIGGLE_MANY, &jiggle),
-        1 => per_link(rng, d, PER_LINK_FEW, &jiggle),
-        2 => single(rng, d, &jiggle),
-        3 => per_link(rng, d, PER_LINK_FEW, &reset),
-        _ => single(rng, d, &reset),
+        0 => per_link(rng, w, JIGGLE_MANY, &jiggle),
+        1 => per_link(rng, w, PER_LINK_FEW, &jiggle),
+        2 => single(rng, w, &jiggle),
+        3 => per_link(rng, w, PER_LINK_FEW, &reset),
+        _ => single(rng, w, &reset),
     }
 }
 

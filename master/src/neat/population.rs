@@ -19,7 +19,7 @@ use serde::{Deserialize, Serialize};
 use super::config::NeatConfig;
 use super::crossover::crossover;
 use super::index::IdIndex;
-use super::mutate::{Draft, Innovations, ModuleMutation, mutate};
+use super::mutate::{Innovations, ModuleMutation, mutant};
 use super::speciate::{Species, closer_than, round_half_even};
 
 /// What an evaluation tells evolution about one genome.
@@ -669,12 +669,10 @@ impl<'a> Parents<'a> {
         parent: u64,
     ) -> Result<(), ReproductionError> {
         let p = self.individual(parent);
-        let mut d = Draft::of(&p.genome);
-        mutate(rng, &mut d, &mut births.innovations, self.cfg, self.mm);
         let id = births.id();
-        let (genome, weights_only) = d
-            .finish_like(&p.genome)
-            .map_err(|source| ReproductionError { id, source })?;
+        let (genome, weights_only) =
+            mutant(rng, &p.genome, &mut births.innovations, self.cfg, self.mm)
+                .map_err(|source| ReproductionError { id, source })?;
         if weights_only {
             births.reweighted.push((id, parent));
         }
