@@ -5,9 +5,11 @@
 //! parent's ([`Run::reweighted`]: a weight mutant, or a crossover child
 //! that took every gene from one parent) has that parent's bytes with
 //! other weights, so its bytes are the parent's copied with each link's
-//! weight replaced ([`proto::encoded::patch_core_genome_weights`]): the
+//! weight written at the offsets the parent's bytes were found to have
+//! ([`proto::encoded::WeightLayout`], shared down the lineage): the
 //! encoder's work for nearly all of each generation's new genomes becomes
-//! a copy (`docs/performance.md` section 3, seventh and ninth rounds).
+//! a copy (`docs/performance.md` section 3, seventh, ninth and tenth
+//! rounds).
 //! The bytes are the same
 //! either way (`tests::patched_generations_are_the_encoded_ones`), so
 //! nothing a worker sees, and no history, depends on which way they were
@@ -17,17 +19,18 @@
 //! generation whole.
 
 use prost::bytes::Bytes;
-use proto::encoded::{encode_core_genome, patch_core_genome_weights};
+use proto::encoded::{WeightLayout, encode_core_genome};
 use rustc_hash::FxHashMap;
 
 use crate::run::Run;
 
-/// One member's wire bytes, and whether every link has a weight field
-/// (no weight is 0), the layout a patch needs of a parent.
+/// One member's wire bytes, and where their weights are when every link
+/// has a weight field (no weight is 0), the layout a patch needs of a
+/// parent.
 #[derive(Debug, Clone)]
 struct Source {
     bytes: Bytes,
-    every_weight: bool,
+    layout: Option<WeightLayout>,
 }
 
 /// A run's wire genomes for one generation.
@@ -77,21 +80,25 @@ impl WireGenomes {
             }
             let patched = parent(x.id)
                 .and_then(|p| previous.sources.get(&p))
-                .filter(|s| s.every_weight)
-                .and_then(|s| patch_core_genome_weights(&s.bytes, &x.genome));
+                .and_then(|s| {
+                    let layout = s.layout.as_ref()?;
+                    Some((layout.patch(&s.bytes, &x.genome)?, layout))
+                });
             let source = match patched {
-                // A patch succeeds only when no weight of the child is 0.
-                Some(bytes) => {
+                // A patch succeeds only when no weight of the child is 0,
+                // so the child's bytes have the parent's layout.
+                Some((bytes, layout)) => {
                     wire.patched += 1;
                     Source {
                         bytes,
-                        every_weight: true,
+                        layout: Some(layout.clone()),
                     }
                 }
-                None => Source {
-                    bytes: encode_core_genome(&x.genome),
-                    every_weight: x.genome.links().iter().all(|l| l.weight != 0.0),
-                },
+                None => {
+                    let bytes = encode_core_genome(&x.genome);
+                    let layout = WeightLayout::of(&bytes, &x.genome);
+                    Source { bytes, layout }
+                }
             };
             wire.pending.push(source.bytes.clone());
             wire.sources.insert(x.id, source);

@@ -163,9 +163,8 @@ impl<const N: usize> Element<N> {
 /// (0, false, a weight `== 0.0`, so also -0.0) is not written; enums are
 /// non-negative varints; `weight` is a little-endian double (wire type 1).
 pub fn encode_core_genome(g: &common::genome::Genome) -> Bytes {
-    // Keys: (field << 3) | wire type; 0 varint, 1 64-bit, 2 length-delimited.
-    const GENOME_NEURONS: u8 = (1 << 3) | 2;
-    const GENOME_LINKS: u8 = (2 << 3) | 2;
+    // Keys: (field << 3) | wire type; 0 varint, 1 64-bit, 2 length-delimited
+    // (the genome's and the weight's keys are the module's constants).
     let mut buf =
         Vec::with_capacity(g.neurons().len() * (2 + NEURON_MAX) + g.links().len() * (2 + LINK_MAX));
     for n in g.neurons() {
@@ -183,7 +182,7 @@ pub fn encode_core_genome(g: &common::genome::Genome) -> Bytes {
         e.varint_field(2 << 3, l.source as u64);
         e.varint_field(3 << 3, l.target as u64);
         if l.weight != 0.0 {
-            e.push((4 << 3) | 1);
+            e.push(LINK_WEIGHT);
             e.bytes[e.len..e.len + 8].copy_from_slice(&l.weight.to_le_bytes());
             e.len += 8;
         }
@@ -201,41 +200,87 @@ pub fn encode_core_genome(g: &common::genome::Genome) -> Bytes {
 /// no weight equal to 0: a copy of `parent` with each link's 8 weight bytes
 /// replaced. None when `child` has a weight equal to 0 (its link would have
 /// no weight field, so the layout differs) or `parent` is not laid out as
-/// such a genome's bytes are; the caller then encodes `child`.
-///
-/// Each element is a key, a one-byte length and its body, so the walk reads
-/// two bytes per element: a link's weight is the 8 bytes before its flag
-/// field (2 bytes, written when enabled) or before its end. Encoding a
-/// genome afresh was about 1,500 instructions, and a weight mutant (about a
-/// third of each generation's new genomes) keeps everything but its weights
-/// (`docs/performance.md` section 3, seventh round).
+/// such a genome's bytes are; the caller then encodes `child`. The walk
+/// over `parent` ([`WeightLayout::of`]) and the patch
+/// ([`WeightLayout::patch`]) in one call.
 pub fn patch_core_genome_weights(parent: &[u8], child: &common::genome::Genome) -> Option<Bytes> {
-    const GENOME_NEURONS: u8 = (1 << 3) | 2;
-    const GENOME_LINKS: u8 = (2 << 3) | 2;
-    const LINK_WEIGHT: u8 = (4 << 3) | 1;
-    let mut out = parent.to_vec();
-    let mut at = 0;
-    for _ in child.neurons() {
-        if *out.get(at)? != GENOME_NEURONS {
-            return None;
+    WeightLayout::of(parent, child)?.patch(parent, child)
+}
+
+/// The key of `Genome.neurons`, field 1, length-delimited.
+const GENOME_NEURONS: u8 = (1 << 3) | 2;
+/// The key of `Genome.links`, field 2, length-delimited.
+const GENOME_LINKS: u8 = (2 << 3) | 2;
+/// The key of `Link.weight`, field 4, 64-bit.
+const LINK_WEIGHT: u8 = (4 << 3) | 1;
+
+/// Where each link's 8 weight bytes are in a core genome's wire bytes whose
+/// every link has a weight field (no weight is 0). A genome that differs
+/// from it in weights only, none of them 0, has the same layout, so its
+/// bytes are the first genome's with the weights written at these offsets
+/// ([`WeightLayout::patch`]), and the layout is its layout too: a lineage
+/// of weight mutants and reweighted crossover children walks its bytes once
+/// and shares the offsets (a clone is a reference count).
+///
+/// Each element is a key, a one-byte length and its body, so the walk
+/// ([`WeightLayout::of`]) reads two bytes per element: a link's weight is
+/// the 8 bytes before its flag field (2 bytes, written when enabled) or
+/// before its end. Encoding a genome afresh was about 1,500 instructions
+/// (`docs/performance.md` section 3, seventh round); walking the parent's
+/// bytes at each patch was about 600 more than writing at known offsets
+/// (tenth round).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct WeightLayout(std::sync::Arc<[u32]>);
+
+impl WeightLayout {
+    /// The layout of `bytes`, the wire bytes of `g` or of a genome that
+    /// differs from `g` in weights only. None when a weight of `g` is 0 or
+    /// `bytes` is not laid out as such a genome's are.
+    pub fn of(bytes: &[u8], g: &common::genome::Genome) -> Option<WeightLayout> {
+        let mut offsets = Vec::with_capacity(g.links().len());
+        let mut at = 0;
+        for _ in g.neurons() {
+            if *bytes.get(at)? != GENOME_NEURONS {
+                return None;
+            }
+            at += 2 + *bytes.get(at + 1)? as usize;
         }
-        at += 2 + *out.get(at + 1)? as usize;
+        for l in g.links() {
+            if l.weight == 0.0 || *bytes.get(at)? != GENOME_LINKS {
+                return None;
+            }
+            let body = at + 2;
+            let end = body + *bytes.get(at + 1)? as usize;
+            let weight = end.checked_sub(8 + 2 * usize::from(l.enabled))?;
+            if weight <= body || bytes.get(weight - 1) != Some(&LINK_WEIGHT) {
+                return None;
+            }
+            offsets.push(u32::try_from(weight).ok()?);
+            at = end;
+        }
+        (at == bytes.len()).then(|| WeightLayout(offsets.into()))
     }
-    for l in child.links() {
-        if l.weight == 0.0 || *out.get(at)? != GENOME_LINKS {
+
+    /// `child`'s wire bytes made from `parent`, the bytes this layout was
+    /// found in (or bytes patched from them), `child` differing from their
+    /// genome in weights only: a copy with `child`'s weights written. None
+    /// when `child` has a weight equal to 0 or another number of links, or
+    /// an offset does not hold a weight field in `parent`.
+    pub fn patch(&self, parent: &[u8], child: &common::genome::Genome) -> Option<Bytes> {
+        if child.links().len() != self.0.len() {
             return None;
         }
-        let body = at + 2;
-        let end = body + *out.get(at + 1)? as usize;
-        let weight = end.checked_sub(8 + 2 * usize::from(l.enabled))?;
-        if weight <= body || out.get(weight - 1) != Some(&LINK_WEIGHT) {
-            return None;
+        let mut out = parent.to_vec();
+        for (&at, l) in self.0.iter().zip(child.links()) {
+            let at = at as usize;
+            if l.weight == 0.0 || at == 0 || out.get(at - 1) != Some(&LINK_WEIGHT) {
+                return None;
+            }
+            out.get_mut(at..at + 8)?
+                .copy_from_slice(&l.weight.to_le_bytes());
         }
-        out.get_mut(weight..weight + 8)?
-            .copy_from_slice(&l.weight.to_le_bytes());
-        at = end;
+        Some(Bytes::from(out))
     }
-    (at == out.len()).then(|| Bytes::from(out))
 }
 
 impl From<v1::MasterMessage> for MasterMessage {

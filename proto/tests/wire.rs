@@ -320,12 +320,14 @@ fn the_hand_written_genome_encoder_agrees_with_prost_on_edge_values() {
 
 /// A weight mutant's bytes patched from its parent's are the bytes encoded
 /// afresh, for genomes of every domain and method, weights of every size
-/// and sign, long varints, and disabled links; and the patch declines (so
-/// the genome is encoded) when the child has a zero weight or other links.
+/// and sign, long varints, and disabled links, and so are a grandchild's
+/// patched from the child's at the parent's weight offsets; and the patch
+/// declines (so the genome is encoded) when the child has a zero weight or
+/// other links.
 #[test]
 fn weights_patched_into_the_parents_bytes_are_the_childs_encoding() {
     use common::genome::{Genome, Link};
-    use proto::encoded::{encode_core_genome, patch_core_genome_weights};
+    use proto::encoded::{WeightLayout, encode_core_genome, patch_core_genome_weights};
     let weights = [1.5, -2.75, 5e-324, -1e-300, f64::MAX, 0.1, -3.0, 1e-9];
     let mut mix = Mix(11);
     let (mut patched, mut declined) = (0, 0);
@@ -353,6 +355,7 @@ fn weights_patched_into_the_parents_bytes_are_the_childs_encoding() {
                 };
                 let parent = like(links.clone());
                 let bytes = encode_core_genome(&parent);
+                let layout = WeightLayout::of(&bytes, &parent).expect("a layout");
                 for round in 0..4 {
                     let mut child = links.clone();
                     for l in child.iter_mut() {
@@ -368,6 +371,20 @@ fn weights_patched_into_the_parents_bytes_are_the_childs_encoding() {
                         "{d:?} {m:?} seed {seed} round {round}"
                     );
                     patched += 1;
+                    // Down a lineage: the child's bytes have the parent's
+                    // layout, and patching them gives a grandchild's bytes.
+                    let got = got.expect("patched");
+                    assert_eq!(WeightLayout::of(&got, &child).as_ref(), Some(&layout));
+                    let mut grandchild = links.clone();
+                    for l in grandchild.iter_mut() {
+                        l.weight = weights[(mix.next() % 8) as usize];
+                    }
+                    let grandchild = like(grandchild);
+                    assert_eq!(
+                        layout.patch(&got, &grandchild).as_deref(),
+                        Some(encode_core_genome(&grandchild).as_ref()),
+                        "{d:?} {m:?} seed {seed} round {round}, a grandchild"
+                    );
                 }
                 let mut zero = |w: f64| {
                     let mut child = links.clone();
@@ -379,6 +396,7 @@ fn weights_patched_into_the_parents_bytes_are_the_childs_encoding() {
                 let fewer = like(links[..links.len() - 1].to_vec());
                 for child in [plus, minus, fewer] {
                     assert_eq!(patch_core_genome_weights(&bytes, &child), None);
+                    assert_eq!(layout.patch(&bytes, &child), None);
                     declined += 1;
                 }
                 // A parent with one more link than the child is not its layout.
