@@ -282,15 +282,14 @@ fn weight_mutation_keeps_weights_in_range() {
     );
 }
 
-#[test]
-fn mutant_answers_as_mutate_and_finish_like_do() {
-    // Parents of every shape: evolved with the structural operators
-    // boosted, for a method without modules and the three MM methods (whose
-    // gate decides whether the module mutation is in the roulette).
-    let cfg = NeatConfig {
-        population: 40,
-        target_species_min: 3,
-        target_species_max: 5,
+/// A population of `population` aiming at `min`-`max` species, its
+/// structural operators boosted (weights 0.4, add link, add node and module
+/// mutation 0.2 each) so that a few generations exercise them all.
+fn boosted(population: usize, min: usize, max: usize) -> NeatConfig {
+    NeatConfig {
+        population,
+        target_species_min: min,
+        target_species_max: max,
         operators: OperatorWeights {
             weights: 0.4,
             add_link: 0.2,
@@ -298,7 +297,15 @@ fn mutant_answers_as_mutate_and_finish_like_do() {
             module: 0.2,
         },
         ..NeatConfig::default()
-    };
+    }
+}
+
+#[test]
+fn mutant_answers_as_mutate_and_finish_like_do() {
+    // Parents of every shape: evolved with the structural operators
+    // boosted, for a method without modules and the three MM methods (whose
+    // gate decides whether the module mutation is in the roulette).
+    let cfg = boosted(40, 3, 5);
     let (mut reweighted, mut structural, mut gates) = (0, 0, [0; 2]);
     for (k, method) in [Method::OneModule, Method::MmP, Method::MmR, Method::MmD]
         .into_iter()
@@ -378,18 +385,7 @@ fn every_genome_ever_produced_validates_and_the_population_stays_n() {
             &(methods, domains, any::<u64>()),
             |(method, domain, seed)| {
                 // Structural operators boosted so that 25 generations exercise them all.
-                let cfg = NeatConfig {
-                    population: 60,
-                    target_species_min: 5,
-                    target_species_max: 7,
-                    operators: OperatorWeights {
-                        weights: 0.4,
-                        add_link: 0.2,
-                        add_node: 0.2,
-                        module: 0.2,
-                    },
-                    ..NeatConfig::default()
-                };
+                let cfg = boosted(60, 5, 7);
                 let mut run = Run::new(domain, method, cfg, seed).unwrap();
                 for _ in 0..25 {
                     for (id, g) in run.pending() {
