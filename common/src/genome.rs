@@ -820,7 +820,8 @@ impl Genome {
     /// one of them, and every check `child_of` makes holds because it held
     /// for `first`, but the weights', which are checked here. Otherwise, or
     /// when `first` has a hidden neuron that is no link's end (which
-    /// `child_of` would leave out), the links come back for `child_of`. The answer is `child_of`'s (`tests/genome.rs`,
+    /// `child_of` would leave out), the links come back for `child_of`. The
+    /// answer is `child_of`'s (`tests/genome.rs`,
     /// `reweighted_child_answers_as_child_of_does`); it costs a comparison
     /// of the links where `child_of` marked every end and merged the
     /// neurons (`docs/performance.md` section 3, ninth round).
