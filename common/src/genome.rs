@@ -593,6 +593,49 @@ fn first_repeated_pair(links: &[Link]) -> Option<(usize, u64)> {
         .min()
 }
 
+/// The first link whose weight is not finite, as [`Genome::new`] reports
+/// it: the check of the parts that keep a genome's structure but take new
+/// weights ([`Genome::new_like`], [`Genome::reweighted`]).
+fn finite_weights(links: &[Link]) -> Result<(), GenomeError> {
+    match links.iter().find(|l| !l.weight.is_finite()) {
+        Some(l) => Err(GenomeError::NonFiniteWeight {
+            innovation: l.innovation,
+            weight: l.weight,
+        }),
+        None => Ok(()),
+    }
+}
+
+/// One mark per neuron, false to begin with: on the stack for most genomes
+/// (a vector per genome would be an allocation on reproduction's and the
+/// decoder's paths), in a vector beyond [`Marks::STACK`] neurons.
+struct Marks {
+    stack: [bool; Marks::STACK],
+    heap: Vec<bool>,
+}
+
+impl Marks {
+    /// The most neurons marked on the stack.
+    const STACK: usize = 256;
+
+    fn new() -> Marks {
+        Marks {
+            stack: [false; Marks::STACK],
+            heap: Vec::new(),
+        }
+    }
+
+    /// `n` marks, all false.
+    fn of(&mut self, n: usize) -> &mut [bool] {
+        if n <= Marks::STACK {
+            &mut self.stack[..n]
+        } else {
+            self.heap = vec![false; n];
+            &mut self.heap
+        }
+    }
+}
+
 /// Whether every hidden neuron (of `neurons`, sorted by id) is the source or
 /// the target of one of `links`.
 fn every_hidden_is_an_end(neurons: &[Neuron], links: &[Link]) -> bool {
@@ -600,16 +643,9 @@ fn every_hidden_is_an_end(neurons: &[Neuron], links: &[Link]) -> bool {
         return true;
     }
     let lookup = NeuronLookup::new(neurons);
-    // On the stack for most genomes, as in `Genome::child_of`: workers
-    // check every genome they decode.
-    let mut stack = [false; 256];
-    let mut heap;
-    let ends: &mut [bool] = if neurons.len() <= stack.len() {
-        &mut stack[..neurons.len()]
-    } else {
-        heap = vec![false; neurons.len()];
-        &mut heap
-    };
+    // Workers check every genome they decode.
+    let mut marks = Marks::new();
+    let ends = marks.of(neurons.len());
     for l in links {
         for id in [l.source, l.target] {
             if let Some(k) = lookup.position(neurons, id) {
@@ -674,12 +710,7 @@ impl Genome {
             return Genome::new(neurons, links, preference, limits).map(|g| (g, false));
         }
         limits.check(neurons.len(), links.len())?;
-        if let Some(l) = links.iter().find(|l| !l.weight.is_finite()) {
-            return Err(GenomeError::NonFiniteWeight {
-                innovation: l.innovation,
-                weight: l.weight,
-            });
-        }
+        finite_weights(&links)?;
         let genome = Genome {
             neurons,
             links,
@@ -704,7 +735,13 @@ impl Genome {
     fn has_structure(&self, neurons: &[Neuron], links: &[Link], preference: bool) -> bool {
         preference == (self.module_width == 3)
             && neurons == &self.neurons[..]
-            && links.len() == self.links.len()
+            && self.has_links_of(links)
+    }
+
+    /// Whether `links` are this genome's links with other weights (only):
+    /// the same innovations, ends and flags in the same order.
+    fn has_links_of(&self, links: &[Link]) -> bool {
+        links.len() == self.links.len()
             && links.iter().zip(&self.links).all(|(a, b)| {
                 a.innovation == b.innovation
                     && a.source == b.source
@@ -742,16 +779,10 @@ impl Genome {
         // No pair repeats in a `ChildLinks`.
         let links = links.links;
         let (n1, n2) = (&first.neurons[..], &second.neurons[..]);
-        // Marks on the stack for most genomes: a vector per child would be
-        // the allocation this is here to avoid.
-        let mut stack = [false; 256];
-        let mut heap;
-        let used: &mut [bool] = if n1.len() + n2.len() <= stack.len() {
-            &mut stack[..n1.len() + n2.len()]
-        } else {
-            heap = vec![false; n1.len() + n2.len()];
-            &mut heap
-        };
+        // A vector of marks per child would be the allocation this is here
+        // to avoid.
+        let mut marks = Marks::new();
+        let used = marks.of(n1.len() + n2.len());
         let (used1, used2) = used.split_at_mut(n1.len());
         let (find1, find2) = (NeuronLookup::new(n1), NeuronLookup::new(n2));
         // The kind of the neuron with `id` the child gets, marking it.
@@ -833,11 +864,12 @@ impl Genome {
         links: ChildLinks,
         limits: &GenomeLimits,
     ) -> Result<Genome, ChildLinks> {
+        // The neurons and the module width are `first`'s own, so only the
+        // links are compared with `first`'s.
         let same = first.hidden_are_ends
-            && links.links.len() == first.links.len()
             && limits.check(first.neurons.len(), first.links.len()).is_ok()
-            && first.has_structure(&first.neurons, &links.links, first.module_width == 3)
-            && links.links.iter().all(|l| l.weight.is_finite());
+            && first.has_links_of(&links.links)
+            && finite_weights(&links.links).is_ok();
         if !same {
             return Err(links);
         }
@@ -866,12 +898,7 @@ impl Genome {
         let mut links = self.links.clone();
         change(&mut Weights::of(&mut links));
         limits.check(self.neurons.len(), links.len())?;
-        if let Some(l) = links.iter().find(|l| !l.weight.is_finite()) {
-            return Err(GenomeError::NonFiniteWeight {
-                innovation: l.innovation,
-                weight: l.weight,
-            });
-        }
+        finite_weights(&links)?;
         Ok(Genome {
             neurons: self.neurons.clone(),
             links,
