@@ -9,9 +9,8 @@
 //! ([`proto::encoded::WeightLayout`], shared down the lineage): the
 //! encoder's work for nearly all of each generation's new genomes becomes
 //! a copy (`docs/performance.md` section 3, seventh, ninth and tenth
-//! rounds).
-//! The bytes are the same
-//! either way (`tests::patched_generations_are_the_encoded_ones`), so
+//! rounds). The bytes are the same either way
+//! (`tests::patched_generations_are_the_encoded_ones`), so
 //! nothing a worker sees, and no history, depends on which way they were
 //! made. Keeping the members' bytes from one generation to the next costs
 //! only the elites' (the pending genomes' bytes are held for the leases
@@ -54,8 +53,8 @@ impl WireGenomes {
     /// The run's pending genomes after a reproduction, `previous` being the
     /// generation before's: an offspring that is a parent's with other
     /// weights, the parent's bytes being there, is patched from them, any
-    /// other genome encoded. The members
-    /// that stay on (elites) keep their bytes for the generation after.
+    /// other genome encoded. The members that stay on (elites) keep their
+    /// bytes for the generation after.
     pub fn next(run: &Run, previous: &WireGenomes) -> WireGenomes {
         // In birth order, so by ascending child id.
         let reweighted = run.reweighted();

@@ -363,8 +363,8 @@ impl Run {
 
     /// The pending genomes that are a parent's with other link weights
     /// (only): weight mutants and most crossover children. As (child id,
-    /// parent id), parents of the generation before,
-    /// in birth order (so by ascending child id); empty after a restore.
+    /// parent id), parents of the generation before, in birth order (so by
+    /// ascending child id); empty after a restore.
     /// The master patches such a child's wire bytes from its parent's
     /// (`crate::genomes`).
     pub fn reweighted(&self) -> &[(u64, u64)] {
