@@ -13,7 +13,7 @@
 //! refused with a clear error at open.
 
 use std::path::Path;
-use std::sync::Mutex;
+use std::sync::{Arc, Mutex};
 
 use rusqlite::{Connection, OptionalExtension, params};
 use rustc_hash::FxHashMap;
@@ -169,8 +169,9 @@ pub struct GenerationWrite {
     pub stats: GenerationStats,
     /// The champion's genome id.
     pub champion_id: u64,
-    /// The champion's genome JSON.
-    pub champion_json: String,
+    /// The champion's genome JSON (shared with the run's next rows while
+    /// the champion stays the same genome).
+    pub champion_json: Arc<str>,
     /// The champion's brain steps per robot, JSON.
     pub brain_steps_json: String,
 }
@@ -178,10 +179,24 @@ pub struct GenerationWrite {
 impl GenerationWrite {
     /// Serialises a generation record.
     pub fn of(record: &GenerationRecord) -> GenerationWrite {
+        GenerationWrite::after(record, None)
+    }
+
+    /// Serialises a generation record of a run whose last row's champion
+    /// was `last` (its id and JSON): a champion that is still that genome
+    /// (ids are unique within a run, and a genome never changes) shares the
+    /// JSON rather than being serialised again, as it was for about half
+    /// of the generations of `scripts/master-cpu.sh` (`docs/performance.md`
+    /// section 3, eleventh round).
+    pub fn after(record: &GenerationRecord, last: Option<&(u64, Arc<str>)>) -> GenerationWrite {
+        let champion_json = match last {
+            Some((id, json)) if *id == record.champion_id => Arc::clone(json),
+            _ => record.champion.to_json().into(),
+        };
         GenerationWrite {
             stats: record.stats.clone(),
             champion_id: record.champion_id,
-            champion_json: record.champion.to_json(),
+            champion_json,
             brain_steps_json: serde_json::to_string(&record.champion_result.brain_steps)
                 .expect("brain steps serialise"),
         }
@@ -599,7 +614,7 @@ impl Store {
                         r.champion_brains_used,
                         r.evaluations as i64,
                         g.champion_id as i64,
-                        g.champion_json,
+                        &*g.champion_json,
                         g.brain_steps_json,
                         r.champion_neurons,
                         r.champion_links,

@@ -242,3 +242,36 @@ fn a_listed_runs_plan_is_parsed_again_when_its_text_changes() {
     let err = store.runs(None).unwrap_err().to_string();
     assert!(err.contains("plan"), "{err}");
 }
+
+/// A generation row shares its run's last champion JSON exactly when the
+/// champion is still that genome, and the text is always the champion's
+/// own: over generations where the champion both stays and changes.
+#[test]
+fn a_champion_that_stays_shares_its_json_and_a_new_one_is_serialised() {
+    let plans = ExperimentSpec::parse(SPEC).unwrap().plan().unwrap();
+    let plan = &plans[0];
+    let mut run = Run::new(plan.domain, plan.method, plan.config.clone(), plan.seed).unwrap();
+    let mut last: Option<(u64, std::sync::Arc<str>)> = None;
+    let (mut shared, mut fresh) = (0, 0);
+    while run.generation() < 16 {
+        let results = evaluate_pending(&run, ProfileKind::Corrected, 2);
+        let Some(record) = run.next_generation(results).unwrap() else {
+            continue;
+        };
+        let row = GenerationWrite::after(&record, last.as_ref());
+        assert_eq!(&*row.champion_json, record.champion.to_json());
+        assert_eq!(row.champion_id, record.champion_id);
+        match &last {
+            Some((id, json)) if *id == record.champion_id => {
+                assert!(std::sync::Arc::ptr_eq(json, &row.champion_json));
+                shared += 1;
+            }
+            _ => fresh += 1,
+        }
+        last = Some((row.champion_id, row.champion_json));
+    }
+    assert!(
+        shared > 0 && fresh > 1,
+        "{shared} shared, {fresh} serialised"
+    );
+}

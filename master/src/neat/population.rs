@@ -311,13 +311,19 @@ impl Population {
         best.expect("a population has at least one species")
     }
 
-    /// Rebuilds the population list as species in table order, members in member order.
+    /// Rebuilds the population list as species in table order, members in
+    /// member order (individuals no member names are dropped). An id the
+    /// list holds twice is the later one, and a second member naming it
+    /// gets nothing, as a map keyed by id would answer; the places come
+    /// from the id index and each individual is taken from its old place,
+    /// so no map of individuals is built (`docs/performance.md` section 3,
+    /// eleventh round).
     fn rebuild_list(&mut self) {
-        let mut by_id: HashMap<u64, Individual> =
-            self.individuals.drain(..).map(|x| (x.id, x)).collect();
+        let index = self.index();
+        let mut old: Vec<Option<Individual>> = self.individuals.drain(..).map(Some).collect();
         for s in &self.species {
             for id in &s.members {
-                if let Some(x) = by_id.remove(id) {
+                if let Some(x) = index.get(*id).and_then(|k| old[k].take()) {
                     self.individuals.push(x);
                 }
             }
@@ -875,6 +881,52 @@ mod tests {
         p.complexity = 10.0;
         p.complexity_ref = 10.0;
         p
+    }
+
+    /// `rebuild_list` answers as the map of individuals by id it replaced:
+    /// species in table order, members in member order, the later of two
+    /// individuals with one id, nothing for a member named twice or not
+    /// in the list, the rest dropped. Ids old and new, as populations hold.
+    #[test]
+    fn rebuild_list_answers_as_a_map_by_id_does() {
+        let mut rng = RunRng::new(3);
+        for case in 0..200 {
+            let mut p = population_with_species(1);
+            let newest = 10_000 + rng.below(5_000) as u64;
+            for (k, x) in p.individuals.iter_mut().enumerate() {
+                x.id = match rng.below(8) {
+                    0 => rng.below(newest as usize) as u64,
+                    _ => newest - rng.below(150) as u64,
+                };
+                x.age = k as u32; // tells two individuals of one id apart
+            }
+            let ids: Vec<u64> = p.individuals.iter().map(|x| x.id).collect();
+            p.species = (0..1 + rng.below(8) as u64)
+                .map(|sid| Species {
+                    members: (0..rng.below(20))
+                        .map(|_| match rng.below(6) {
+                            0 => newest + 1 + rng.below(50) as u64, // in no list
+                            _ => ids[rng.below(ids.len())],
+                        })
+                        .collect(),
+                    ..Species::founded(sid, 0)
+                })
+                .collect();
+            let mut by_id: HashMap<u64, (u64, u32)> = p
+                .individuals
+                .iter()
+                .map(|x| (x.id, (x.id, x.age)))
+                .collect();
+            let want: Vec<(u64, u32)> = p
+                .species
+                .iter()
+                .flat_map(|s| s.members.iter())
+                .filter_map(|id| by_id.remove(id))
+                .collect();
+            p.rebuild_list();
+            let got: Vec<(u64, u32)> = p.individuals.iter().map(|x| (x.id, x.age)).collect();
+            assert_eq!(got, want, "case {case}");
+        }
     }
 
     #[test]

@@ -54,6 +54,9 @@ pub struct RunMeta {
     /// The step of its latest stored snapshot, and when this process
     /// wrote one (or loaded the run).
     pub snapshot: (u32, Instant),
+    /// The champion of its latest row this process stored: its genome id
+    /// and JSON, which the next row shares while the champion stays.
+    pub champion: Option<(u64, Arc<str>)>,
 }
 
 /// How often a run's full state is stored; between snapshots only each
@@ -130,6 +133,8 @@ struct Applied {
     state: RunState,
     evaluations: u64,
     snapshotted: Option<u32>,
+    /// The stored row's champion (id and JSON), for the run's next row.
+    champion: Option<(u64, Arc<str>)>,
 }
 
 /// How to serve.
@@ -320,6 +325,7 @@ impl Master {
                 evaluations,
                 started: (now(), generation),
                 snapshot: (snapshot_step, now()),
+                champion: None,
             },
         );
         Ok(())
@@ -426,7 +432,9 @@ impl Master {
             run_id,
             step,
             results: logged,
-            generation: record.as_ref().map(GenerationWrite::of),
+            generation: record
+                .as_ref()
+                .map(|r| GenerationWrite::after(r, meta.champion.as_ref())),
             snapshot,
             state,
             evaluations_total: evaluations,
@@ -436,6 +444,10 @@ impl Master {
         // under the scheduler's lock.
         let genomes = (!done).then(|| WireGenomes::next(&run, &wire));
         drop(wire);
+        let champion = write
+            .generation
+            .as_ref()
+            .map(|g| (g.champion_id, Arc::clone(&g.champion_json)));
         let applied = Applied {
             run,
             genomes,
@@ -443,6 +455,7 @@ impl Master {
             state,
             evaluations,
             snapshotted,
+            champion,
         };
         let master = Arc::clone(self);
         self.writer.submit(
@@ -466,11 +479,15 @@ impl Master {
             state,
             evaluations,
             snapshotted,
+            champion,
         } = applied;
         if let Some(m) = self.meta.lock().expect("meta lock").get_mut(&run_id) {
             m.evaluations = evaluations;
             if let Some(k) = snapshotted {
                 m.snapshot = (k, now());
+            }
+            if champion.is_some() {
+                m.champion = champion;
             }
         }
         {
