@@ -105,6 +105,12 @@ impl WireGenomes {
         wire
     }
 
+    /// The wire bytes of member `id`, when known: every pending genome's,
+    /// and the elites' that the generation before had.
+    pub fn bytes(&self, id: u64) -> Option<&[u8]> {
+        self.sources.get(&id).map(|s| &s.bytes[..])
+    }
+
     /// How many pending genomes were patched from their parent's bytes.
     pub fn patched(&self) -> usize {
         self.patched
@@ -133,7 +139,8 @@ mod tests {
     /// Over generations of real reproduction, each generation's bytes made
     /// with patches are the bytes of encoding each pending genome; most
     /// offspring that are a parent's with other weights are patched, among
-    /// them crossover children, and a restored run (no lineage, no sources)
+    /// them crossover children, a snapshot taking its genomes from them is
+    /// the encoded one, and a restored run (no lineage, no sources)
     /// encodes everything.
     #[test]
     fn patched_generations_are_the_encoded_ones() {
@@ -158,6 +165,19 @@ mod tests {
                     .map(|(_, g)| encode_core_genome(g))
                     .collect();
                 assert_eq!(wire.pending, encoded, "{d:?} {m:?} generation {generation}");
+                // A snapshot made from the wire bytes is the one that
+                // encodes every genome, and every pending genome's bytes
+                // are at hand for it.
+                assert!(
+                    run.pending()
+                        .iter()
+                        .all(|(id, _)| wire.bytes(*id).is_some())
+                );
+                assert_eq!(
+                    run.checkpoint_bytes_with(|id| wire.bytes(id)),
+                    run.checkpoint_bytes(),
+                    "{d:?} {m:?} generation {generation}"
+                );
                 patched += wire.patched();
                 reweighted += run.reweighted().len();
                 let individuals = &run.population().individuals;

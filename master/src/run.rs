@@ -447,6 +447,15 @@ impl Run {
     /// bit). About a quarter of the all-JSON size and far cheaper to write:
     /// the master writes one per run and generation (`docs/performance.md`).
     pub fn checkpoint_bytes(&self) -> Vec<u8> {
+        self.checkpoint_bytes_with(|_| None)
+    }
+
+    /// [`Run::checkpoint_bytes`], taking each genome's encoding from
+    /// `encoded` (by genome id) where it has it, which must be
+    /// [`proto::encoded::encode_core_genome`]'s bytes for that genome (the
+    /// wire genomes the leases carry are: `crate::genomes`), so that a
+    /// genome sent to the workers is not encoded again for a snapshot.
+    pub fn checkpoint_bytes_with<'a>(&self, encoded: impl Fn(u64) -> Option<&'a [u8]>) -> Vec<u8> {
         let header = serde_json::to_vec(&CheckpointHeader::of(self))
             .expect("a checkpoint header always serialises");
         let mut out = Vec::with_capacity(header.len() + 1024 * self.population.individuals.len());
@@ -454,10 +463,18 @@ impl Run {
         out.extend_from_slice(&(header.len() as u32).to_le_bytes());
         out.extend_from_slice(&header);
         for i in &self.population.individuals {
-            // A length-delimited Genome message, written straight from the genome.
-            let genome = proto::encoded::encode_core_genome(&i.genome);
+            // A length-delimited Genome message, written straight from the
+            // genome unless its bytes are at hand.
+            let made;
+            let genome = match encoded(i.id) {
+                Some(bytes) => bytes,
+                None => {
+                    made = proto::encoded::encode_core_genome(&i.genome);
+                    &made[..]
+                }
+            };
             prost::encoding::encode_varint(genome.len() as u64, &mut out);
-            out.extend_from_slice(&genome);
+            out.extend_from_slice(genome);
         }
         out
     }

@@ -223,6 +223,17 @@ impl SnapshotWrite {
             data: run.checkpoint_bytes(),
         }
     }
+
+    /// A snapshot of `run` as it is now, its genomes' bytes taken from
+    /// `wire` (the run's wire genomes for this generation) where it has
+    /// them: each genome is encoded once, for the leases and the snapshot.
+    pub fn with_wire(run: &crate::run::Run, wire: &crate::genomes::WireGenomes) -> SnapshotWrite {
+        SnapshotWrite {
+            generation: run.generation(),
+            step: run.step(),
+            data: run.checkpoint_bytes_with(|id| wire.bytes(id)),
+        }
+    }
 }
 
 const SCHEMA: &str = "

@@ -423,10 +423,16 @@ impl Master {
         // A finished run's last state is always stored whole, so a done run
         // has a snapshot and no log.
         let (snapshot_step, snapshot_at) = meta.snapshot;
-        let snapshot = (done
+        let snapshot_due = done
             || run.step() - snapshot_step >= self.snapshots.generations
-            || snapshot_at.elapsed() >= self.snapshots.interval)
-            .then(|| SnapshotWrite::of(&run));
+            || snapshot_at.elapsed() >= self.snapshots.interval;
+        // The next generation's wire genomes, encoded here rather than
+        // under the scheduler's lock; a snapshot takes its genomes' bytes
+        // from them (a done run, always snapshotted, needs them only for
+        // that).
+        let next = WireGenomes::next(&run, &wire);
+        drop(wire);
+        let snapshot = snapshot_due.then(|| SnapshotWrite::with_wire(&run, &next));
         let snapshotted = snapshot.as_ref().map(|s| s.step);
         let write = StepWrite {
             run_id,
@@ -440,10 +446,7 @@ impl Master {
             evaluations_total: evaluations,
             contributors,
         };
-        // The next generation's wire genomes, encoded here rather than
-        // under the scheduler's lock.
-        let genomes = (!done).then(|| WireGenomes::next(&run, &wire));
-        drop(wire);
+        let genomes = (!done).then_some(next);
         let champion = write
             .generation
             .as_ref()
