@@ -445,7 +445,7 @@ impl Run {
     /// the genomes, the header, then each individual's genome in order as a
     /// length-delimited protobuf `Genome` (the wire form, which keeps every
     /// bit). About a quarter of the all-JSON size and far cheaper to write:
-    /// the master writes one per run and generation (`docs/performance.md`).
+    /// the master stores one per run snapshot (`docs/performance.md`).
     pub fn checkpoint_bytes(&self) -> Vec<u8> {
         self.checkpoint_bytes_with(|_| None)
     }
