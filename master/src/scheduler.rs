@@ -191,6 +191,12 @@ impl RunSlot {
     pub fn generation(&self) -> u32 {
         self.generation
     }
+
+    /// The wire genomes of the run's pending generation (those of
+    /// [`RunSlot::run`] while it is here).
+    pub fn wire(&self) -> &WireGenomes {
+        &self.wire
+    }
 }
 
 /// A generation whose results are all in and audited, taken to be applied.

@@ -215,15 +215,6 @@ pub struct SnapshotWrite {
 }
 
 impl SnapshotWrite {
-    /// A snapshot of `run` as it is now.
-    pub fn of(run: &crate::run::Run) -> SnapshotWrite {
-        SnapshotWrite {
-            generation: run.generation(),
-            step: run.step(),
-            data: run.checkpoint_bytes(),
-        }
-    }
-
     /// A snapshot of `run` as it is now, its genomes' bytes taken from
     /// `wire` (the run's wire genomes for this generation) where it has
     /// them: each genome is encoded once, for the leases and the snapshot.

@@ -560,8 +560,10 @@ impl Master {
             s.run_ids()
                 .into_iter()
                 .filter_map(|id| {
-                    let run = s.run(id)?.run.as_ref()?;
-                    (meta.get(&id)?.snapshot.0 < run.step()).then(|| (id, SnapshotWrite::of(run)))
+                    let slot = s.run(id)?;
+                    let run = slot.run.as_ref()?;
+                    (meta.get(&id)?.snapshot.0 < run.step())
+                        .then(|| (id, SnapshotWrite::with_wire(run, slot.wire())))
                 })
                 .collect()
         };
