@@ -177,17 +177,13 @@ pub struct GenerationWrite {
 }
 
 impl GenerationWrite {
-    /// Serialises a generation record.
-    pub fn of(record: &GenerationRecord) -> GenerationWrite {
-        GenerationWrite::after(record, None)
-    }
-
     /// Serialises a generation record of a run whose last row's champion
-    /// was `last` (its id and JSON): a champion that is still that genome
-    /// (ids are unique within a run, and a genome never changes) shares the
-    /// JSON rather than being serialised again, as it was for about half
-    /// of the generations of `scripts/master-cpu.sh` (`docs/performance.md`
-    /// section 3, eleventh round).
+    /// was `last` (its id and JSON; None for a run's first row here): a
+    /// champion that is still that genome (ids are unique within a run,
+    /// and a genome never changes) shares the JSON rather than being
+    /// serialised again, as it was for about half of the generations of
+    /// `scripts/master-cpu.sh` (`docs/performance.md` section 3, eleventh
+    /// round).
     pub fn after(record: &GenerationRecord, last: Option<&(u64, Arc<str>)>) -> GenerationWrite {
         let champion_json = match last {
             Some((id, json)) if *id == record.champion_id => Arc::clone(json),

@@ -50,7 +50,7 @@ fn evolve_into(dir: &std::path::Path) -> (std::path::PathBuf, Vec<(GenerationSta
         evaluations += results.len() as u64;
         let bytes = encode_results(&results);
         let record = run.next_generation(results).unwrap();
-        let generation = record.as_ref().map(GenerationWrite::of);
+        let generation = record.as_ref().map(|r| GenerationWrite::after(r, None));
         if let Some(r) = &record {
             computed.push((r.stats.clone(), r.champion.to_json()));
         }
