@@ -177,6 +177,9 @@ pub struct RunSlot {
     results: Vec<Option<EvalResult>>,
     received: usize,
     queue: VecDeque<Batch>,
+    /// What this slot adds to [`Scheduler`]'s count of queued genomes
+    /// (as of its last [`Scheduler::recount`]).
+    counted: usize,
     /// The name of the worker that gave each accepted result.
     by: Vec<Option<std::sync::Arc<str>>>,
     /// This generation's audit sample, ascending index.
@@ -281,6 +284,15 @@ pub struct Scheduler {
     next_lease: u64,
     next_worker: u64,
     cursor: Option<u64>,
+    /// The runs that may be leased from (here and not paused) whose queue
+    /// is not empty, and the work genomes (not audits) those queues hold.
+    /// [`Scheduler::recount`] keeps both after every change of a queue or
+    /// of a run's readiness, so a pump does not walk every run's queue: with
+    /// the paper's 960 runs those walks (the sum for the share, the round
+    /// robin's search) were about 5% of the master's CPU
+    /// (`docs/performance.md` section 3, twelfth round).
+    with_work: BTreeSet<u64>,
+    queued: usize,
     /// Worker names that get no work, with why.
     quarantined: BTreeMap<String, Quarantine>,
     /// Quarantines not yet reported to the caller.
@@ -314,13 +326,56 @@ impl Scheduler {
             results: Vec::new(),
             received: 0,
             queue: VecDeque::new(),
+            counted: 0,
             by: Vec::new(),
             samples: Vec::new(),
             audits_open: None,
         };
         let wire = WireGenomes::of(&run);
         Self::prepare(&mut slot, run, wire, self.config.audit_rate);
-        self.runs.insert(id, slot);
+        if let Some(old) = self.runs.insert(id, slot) {
+            self.queued -= old.counted;
+        }
+        self.recount(id);
+    }
+
+    /// Brings [`Scheduler::with_work`] and the queued count up to date with
+    /// run `id`'s queue and readiness; called after every change of either.
+    fn recount(&mut self, id: u64) {
+        let Some(slot) = self.runs.get_mut(&id) else {
+            self.with_work.remove(&id);
+            return;
+        };
+        let ready = slot.run.is_some() && slot.paused.is_none();
+        let now = if ready { work_in(&slot.queue) } else { 0 };
+        self.queued = self.queued - slot.counted + now;
+        slot.counted = now;
+        if ready && !slot.queue.is_empty() {
+            self.with_work.insert(id);
+        } else {
+            self.with_work.remove(&id);
+        }
+    }
+
+    /// The runs with work and the queued count as walking every run finds
+    /// them: what [`Scheduler::recount`] must have kept (checked at every
+    /// pump in debug builds, so in every scheduler test).
+    fn counted_afresh(&self) -> (BTreeSet<u64>, usize) {
+        let ready = |s: &&RunSlot| s.run.is_some() && s.paused.is_none();
+        let with_work = self
+            .runs
+            .values()
+            .filter(ready)
+            .filter(|s| !s.queue.is_empty())
+            .map(|s| s.id)
+            .collect();
+        let queued = self
+            .runs
+            .values()
+            .filter(ready)
+            .map(|s| work_in(&s.queue))
+            .sum();
+        (with_work, queued)
     }
 
     fn prepare(slot: &mut RunSlot, run: Run, wire: WireGenomes, rate: f64) {
@@ -365,7 +420,10 @@ impl Scheduler {
         for lease_id in gone {
             self.revoke(lease_id);
         }
-        self.runs.remove(&id)
+        let slot = self.runs.remove(&id)?;
+        self.queued -= slot.counted;
+        self.with_work.remove(&id);
+        Some(slot)
     }
 
     /// Ends a live lease without requeueing its batch, and tells its worker.
@@ -403,6 +461,7 @@ impl Scheduler {
         if let Some(s) = self.runs.get_mut(&id) {
             s.paused = Some(reason);
         }
+        self.recount(id);
     }
 
     /// Quarantined worker names, with why.
@@ -435,6 +494,7 @@ impl Scheduler {
                 b.failed_on.clear();
             }
         }
+        self.recount(id);
     }
 
     /// Registers a worker that said Hello.
@@ -526,6 +586,7 @@ impl Scheduler {
         }
         let failures = batch.failed_on.len();
         slot.queue.push_front(batch);
+        self.recount(l.run);
         (failures >= FAILURES_TO_PAUSE).then_some(l.run)
     }
 
@@ -561,13 +622,19 @@ impl Scheduler {
         gone
     }
 
+    /// A batch for worker `w`: its measured speed times `batch_seconds`, at
+    /// least one genome per slot, at most `max_batch` (which wins over the
+    /// slots: Hello allows up to [`MAX_SLOTS`](crate::service::work::MAX_SLOTS)
+    /// slots, and `clamp` with a lower bound above the upper one panics),
+    /// and no more than `available`.
     fn batch_size(&self, w: &WorkerEntry, available: usize) -> usize {
         let wanted = match w.rate {
             Some(rate) => (rate * w.slots as f64 * self.config.batch_seconds).ceil() as usize,
             None => w.slots,
         };
+        let most = self.config.max_batch.max(1);
         wanted
-            .clamp(w.slots.max(1), self.config.max_batch.max(1))
+            .clamp(w.slots.clamp(1, most), most)
             .min(available)
             .max(1)
     }
@@ -594,15 +661,12 @@ impl Scheduler {
         if open.is_empty() {
             return 0;
         }
-        let queued: usize = self
-            .runs
-            .values()
-            .filter(|s| s.run.is_some() && s.paused.is_none())
-            .flat_map(|s| s.queue.iter())
-            .filter(|b| b.audit.is_none())
-            .map(|b| b.end - b.start)
-            .sum();
-        let share = queued.div_ceil(open.len()).max(1);
+        debug_assert_eq!(
+            (self.with_work.clone(), self.queued),
+            self.counted_afresh(),
+            "the runs with work and the queued count were not kept"
+        );
+        let share = self.queued.div_ceil(open.len()).max(1);
         let mut issued = 0;
         while !open.is_empty() {
             open.retain(|&wid| {
@@ -633,6 +697,11 @@ impl Scheduler {
         } else {
             front.end - front.start
         };
+        // The batch is done after the work already queued at the worker
+        // (its pipeline holds up to `in_flight_per_slot` genomes per slot).
+        let expected = w
+            .rate
+            .map_or(0.0, |r| (w.in_flight + size) as f64 / (r * w.slots as f64));
         let slot = self.runs.get_mut(&run_id).expect("run with work");
         let batch = Batch {
             end: front.start + size,
@@ -644,13 +713,10 @@ impl Scheduler {
                 ..front
             });
         }
+        self.recount(run_id);
+        let slot = self.runs.get_mut(&run_id).expect("run with work");
         let lease_id = self.next_lease;
         self.next_lease += 1;
-        // The batch is done after the work already queued at the worker
-        // (its pipeline holds up to `in_flight_per_slot` genomes per slot).
-        let expected = w
-            .rate
-            .map_or(0.0, |r| (w.in_flight + size) as f64 / (r * w.slots as f64));
         let deadline = now
             + self.config.min_deadline.max(Duration::from_secs_f64(
                 expected * self.config.deadline_factor,
@@ -678,6 +744,7 @@ impl Scheduler {
             // The worker's stream is gone or stuck: give the batch back and drop it.
             let slot = self.runs.get_mut(&run_id).expect("run");
             slot.queue.push_front(batch);
+            self.recount(run_id);
             self.disconnect(wid);
             return None;
         }
@@ -700,15 +767,16 @@ impl Scheduler {
     /// The next run, round robin, with a batch the worker `name` may take,
     /// and that batch's place in the run's queue.
     fn next_run_with_work(&mut self, name: &str) -> Option<(u64, usize)> {
-        let ready = |s: &RunSlot| s.run.is_some() && s.paused.is_none();
+        // Only runs with work can have a batch to take; the round robin's
+        // order over them is the order over all runs.
         let after = self.cursor.map_or(0, |c| c + 1);
         let pick = self
-            .runs
+            .with_work
             .range(after..)
-            .chain(self.runs.range(..after))
-            .filter(|(_, s)| ready(s))
-            .find_map(|(&id, s)| {
-                s.queue
+            .chain(self.with_work.range(..after))
+            .find_map(|&id| {
+                self.runs[&id]
+                    .queue
                     .iter()
                     .position(|b| b.takes(name))
                     .map(|at| (id, at))
@@ -861,7 +929,9 @@ impl Scheduler {
                 ..Batch::work(k, k + 1)
             });
         }
-        if queue_is_settled(slot) {
+        let settled = queue_is_settled(slot);
+        self.recount(run);
+        if settled {
             ResultOutcome::Completed(run)
         } else {
             ResultOutcome::Accepted
@@ -894,6 +964,7 @@ impl Scheduler {
                     audit: Some(BTreeSet::from([first, name])),
                     ..Batch::work(k, k + 1)
                 });
+                self.recount(run);
                 return ResultOutcome::Accepted;
             }
             Some((second, theirs)) => {
@@ -989,6 +1060,9 @@ impl Scheduler {
             }
         }
         self.counters.reevaluations += redone;
+        for &id in &restart {
+            self.recount(id);
+        }
         // Live audits of the restarted generations are void.
         let void: Vec<u64> = self
             .leases
@@ -1044,6 +1118,7 @@ impl Scheduler {
             if queue_is_settled(slot) {
                 completed.push(id);
             }
+            self.recount(id);
         }
         completed
     }
@@ -1088,6 +1163,7 @@ impl Scheduler {
         let contributors = by.into_iter().map(|(n, k)| (n.to_string(), k)).collect();
         let wire = std::mem::take(&mut slot.wire);
         slot.queue.clear();
+        self.recount(id);
         Some(Completed {
             run,
             results,
@@ -1105,6 +1181,7 @@ impl Scheduler {
         if let Some(slot) = self.runs.get_mut(&id) {
             Self::prepare(slot, run, wire, rate);
         }
+        self.recount(id);
     }
 
     /// Ends every worker's stream with `status` (its leases are requeued).
@@ -1128,6 +1205,15 @@ impl Scheduler {
                 }))));
         }
     }
+}
+
+/// The work genomes (not audits) in a run's queue.
+fn work_in(queue: &VecDeque<Batch>) -> usize {
+    queue
+        .iter()
+        .filter(|b| b.audit.is_none())
+        .map(|b| b.end - b.start)
+        .sum()
 }
 
 /// Whether a slot's generation is complete: every result in and every
@@ -1490,6 +1576,34 @@ mod tests {
             sizes.iter().all(|&n| n <= 2) && sizes.contains(&2),
             "{sizes:?}"
         );
+    }
+
+    #[test]
+    fn a_worker_with_more_slots_than_the_batch_limit_gets_batches_of_the_limit() {
+        // Hello allows up to MAX_SLOTS (4096) slots, far above max_batch
+        // (128): the batch's lower bound (one genome per slot) must give way
+        // to the limit, not panic under the scheduler's lock. Before the
+        // fix, `clamp(slots, max_batch)` panicked here.
+        let t0 = Instant::now();
+        let mut s = scheduler();
+        s.config.max_batch = 5;
+        let (_, mut rx) = worker(&mut s, 7, t0);
+        s.pump(t0);
+        let sizes: Vec<usize> = assigns(&mut rx).iter().map(|a| a.genomes.len()).collect();
+        assert_eq!(sizes, vec![5, 5, 2], "no speed known yet");
+        // A measured speed far above the limit is capped too.
+        let mut s = scheduler();
+        s.config.max_batch = 5;
+        let (w2, mut rx2) = worker(&mut s, 7, t0);
+        s.pump(t0);
+        let first = assigns(&mut rx2);
+        let mut r = answer(&first[0], 1.0);
+        r.busy_micros = 1;
+        assert_eq!(s.result(w2, r, t0), ResultOutcome::Accepted);
+        s.add_run(2, run(), ProfileKind::Corrected);
+        s.pump(t0);
+        let sizes: Vec<usize> = assigns(&mut rx2).iter().map(|a| a.genomes.len()).collect();
+        assert_eq!(sizes, vec![5, 5, 2], "a fast worker");
     }
 
     #[test]

@@ -387,6 +387,26 @@ fn bad_inputs_get_the_right_status_and_change_nothing() {
         };
         assert_eq!(end.code(), Code::InvalidArgument);
         assert!(end.message().contains("evaluations"), "{}", end.message());
+
+        // More slots than a batch may hold (200 > 128, Hello allows 4096):
+        // leases of at most the limit, and the master serves on (the leases
+        // are left unanswered: no generation may be applied here). This
+        // panicked under the scheduler's lock before, which ended every
+        // session.
+        let mut many = hello("raw-many", &fp, PROTOCOL_VERSION);
+        if let Some(v1::worker_message::Body::Hello(h)) = many.body.as_mut() {
+            h.slots = 200;
+        }
+        let mut w = raw_session(port, many, t).await.unwrap();
+        let a = next_assign(&mut w).await;
+        assert!(
+            (1..=128).contains(&a.genomes.len()),
+            "{} genomes",
+            a.genomes.len()
+        );
+        let second = next_assign(&mut w).await;
+        assert_ne!(second.lease_id, a.lease_id, "the session is still served");
+        assert!((1..=128).contains(&second.genomes.len()));
     });
     // No generation was applied from the bad results.
     assert_eq!(counts(&db), (1, 4, 0));
