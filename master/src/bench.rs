@@ -36,6 +36,11 @@ pub struct BenchOptions {
     /// After the window, SIGKILL the master and time a restart on its
     /// database until the first lease.
     pub restart: bool,
+    /// `master serve --snapshot-generations` for the bench master (serve's
+    /// default when None).
+    pub snapshot_generations: Option<u32>,
+    /// `master serve --snapshot-seconds` (serve's default when None).
+    pub snapshot_seconds: Option<f64>,
 }
 
 /// What `bench-master` measured.
@@ -49,6 +54,11 @@ pub struct MasterBench {
     pub eval_ms: f64,
     /// Runs of the experiment driven.
     pub runs: usize,
+    /// The snapshot policy the bench master ran with, when not serve's
+    /// default: generations, seconds.
+    pub snapshot_generations: Option<u32>,
+    /// See `snapshot_generations`.
+    pub snapshot_seconds: Option<f64>,
     /// Length of the measured window.
     pub seconds: f64,
     /// Evaluations answered in the window.
@@ -358,12 +368,20 @@ fn free_port() -> anyhow::Result<u16> {
 /// Starts `master serve` on the scratch database, logging to `log`.
 fn serve(
     exe: &Path,
+    o: &BenchOptions,
     dir: &Path,
     port: u16,
     metrics: &str,
     log: &str,
 ) -> anyhow::Result<std::process::Child> {
     let log = std::fs::File::create(dir.join(log))?;
+    let mut policy = Vec::new();
+    if let Some(k) = o.snapshot_generations {
+        policy.extend(["--snapshot-generations".to_string(), k.to_string()]);
+    }
+    if let Some(t) = o.snapshot_seconds {
+        policy.extend(["--snapshot-seconds".to_string(), t.to_string()]);
+    }
     std::process::Command::new(exe)
         .args([
             "serve",
@@ -374,6 +392,7 @@ fn serve(
             "--db",
         ])
         .arg(dir.join("bench.sqlite"))
+        .args(policy)
         .env("RUST_LOG", "warn")
         .stdin(std::process::Stdio::null())
         .stdout(log.try_clone()?)
@@ -405,6 +424,14 @@ pub async fn run(exe: &Path, o: &BenchOptions) -> anyhow::Result<MasterBench> {
     if !o.eval_ms.is_finite() || o.eval_ms < 0.0 {
         bail!("--eval-ms must be a number of milliseconds, 0 or more");
     }
+    if o.snapshot_generations == Some(0) {
+        bail!("--snapshot-generations must be at least 1");
+    }
+    if o.snapshot_seconds
+        .is_some_and(|t| !t.is_finite() || t < 0.0)
+    {
+        bail!("--snapshot-seconds must be a number of seconds, 0 or more");
+    }
     let toml = o
         .experiment
         .clone()
@@ -415,7 +442,7 @@ pub async fn run(exe: &Path, o: &BenchOptions) -> anyhow::Result<MasterBench> {
     std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let port = free_port()?;
     let metrics = format!("127.0.0.1:{}", free_port()?);
-    let child = serve(exe, &dir, port, &metrics, "master.log")?;
+    let child = serve(exe, o, &dir, port, &metrics, "master.log")?;
     let mut scratch = Scratch { child, dir };
     let addr = format!("http://127.0.0.1:{port}");
     control(&addr, Duration::from_secs(30))
@@ -491,7 +518,7 @@ pub async fn run(exe: &Path, o: &BenchOptions) -> anyhow::Result<MasterBench> {
         let _ = scratch.child.kill();
         let _ = scratch.child.wait();
         let started = Instant::now();
-        scratch.child = serve(exe, &scratch.dir, port, &metrics, "master-restart.log")?;
+        scratch.child = serve(exe, o, &scratch.dir, port, &metrics, "master-restart.log")?;
         // It listens once every run is rebuilt; sessions connect then.
         control(&addr, Duration::from_secs(600)).await?;
         let tally = Arc::new(Tally::default());
@@ -524,6 +551,8 @@ pub async fn run(exe: &Path, o: &BenchOptions) -> anyhow::Result<MasterBench> {
         slots: o.slots,
         eval_ms: o.eval_ms,
         runs,
+        snapshot_generations: o.snapshot_generations,
+        snapshot_seconds: o.snapshot_seconds,
         seconds: secs,
         evaluations,
         evaluations_per_second: evaluations as f64 / secs,

@@ -246,6 +246,14 @@ pub(crate) struct BenchMasterArgs {
     /// database until the first lease.
     #[arg(long)]
     pub(crate) restart: bool,
+    /// The bench master's `serve --snapshot-generations` (serve's default
+    /// if not given).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+    pub(crate) snapshot_generations: Option<u32>,
+    /// The bench master's `serve --snapshot-seconds` (serve's default if
+    /// not given).
+    #[arg(long)]
+    pub(crate) snapshot_seconds: Option<f64>,
     /// Print JSON instead of text.
     #[arg(long)]
     pub(crate) json: bool,

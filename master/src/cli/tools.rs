@@ -24,6 +24,8 @@ pub(super) async fn bench_master(a: BenchMasterArgs) -> anyhow::Result<()> {
         eval_ms: a.eval_ms,
         experiment,
         restart: a.restart,
+        snapshot_generations: a.snapshot_generations,
+        snapshot_seconds: a.snapshot_seconds,
     };
     let b = master::bench::run(&exe, &options).await?;
     if a.json {
@@ -42,6 +44,14 @@ pub(super) async fn bench_master(a: BenchMasterArgs) -> anyhow::Result<()> {
         b.runs,
         b.seconds
     )?;
+    if b.snapshot_generations.is_some() || b.snapshot_seconds.is_some() {
+        let serve = master::service::SnapshotPolicy::default();
+        outln!(
+            "snapshots per run           every {} generations and every {} s",
+            b.snapshot_generations.unwrap_or(serve.generations),
+            b.snapshot_seconds.unwrap_or(serve.interval.as_secs_f64())
+        )?;
+    }
     outln!(
         "evaluations/s sustained     {:>12.0}",
         b.evaluations_per_second
