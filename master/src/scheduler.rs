@@ -292,6 +292,7 @@ pub struct Scheduler {
     /// robin's search) were about 5% of the master's CPU
     /// (`docs/performance.md` section 3, twelfth round).
     with_work: BTreeSet<u64>,
+    /// The work genomes queued in the runs of `with_work`.
     queued: usize,
     /// Worker names that get no work, with why.
     quarantined: BTreeMap<String, Quarantine>,
@@ -775,11 +776,13 @@ impl Scheduler {
             .range(after..)
             .chain(self.with_work.range(..after))
             .find_map(|&id| {
-                self.runs[&id]
+                let at = self
+                    .runs
+                    .get(&id)?
                     .queue
                     .iter()
-                    .position(|b| b.takes(name))
-                    .map(|at| (id, at))
+                    .position(|b| b.takes(name))?;
+                Some((id, at))
             });
         if let Some((id, _)) = pick {
             self.cursor = Some(id);
