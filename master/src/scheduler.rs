@@ -1590,22 +1590,18 @@ mod tests {
         let t0 = Instant::now();
         let mut s = scheduler();
         s.config.max_batch = 5;
-        let (_, mut rx) = worker(&mut s, 7, t0);
+        let (w, mut rx) = worker(&mut s, 7, t0);
         s.pump(t0);
-        let sizes: Vec<usize> = assigns(&mut rx).iter().map(|a| a.genomes.len()).collect();
+        let first = assigns(&mut rx);
+        let sizes: Vec<usize> = first.iter().map(|a| a.genomes.len()).collect();
         assert_eq!(sizes, vec![5, 5, 2], "no speed known yet");
         // A measured speed far above the limit is capped too.
-        let mut s = scheduler();
-        s.config.max_batch = 5;
-        let (w2, mut rx2) = worker(&mut s, 7, t0);
-        s.pump(t0);
-        let first = assigns(&mut rx2);
         let mut r = answer(&first[0], 1.0);
         r.busy_micros = 1;
-        assert_eq!(s.result(w2, r, t0), ResultOutcome::Accepted);
+        assert_eq!(s.result(w, r, t0), ResultOutcome::Accepted);
         s.add_run(2, run(), ProfileKind::Corrected);
         s.pump(t0);
-        let sizes: Vec<usize> = assigns(&mut rx2).iter().map(|a| a.genomes.len()).collect();
+        let sizes: Vec<usize> = assigns(&mut rx).iter().map(|a| a.genomes.len()).collect();
         assert_eq!(sizes, vec![5, 5, 2], "a fast worker");
     }
 
