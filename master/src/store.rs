@@ -21,8 +21,20 @@ use rustc_hash::FxHashMap;
 use crate::experiment::RunPlan;
 use crate::run::{GenerationRecord, GenerationStats, RunState, SpeciesSize};
 
-/// The schema version this build writes: 2 added the results log.
-pub const SCHEMA_VERSION: i64 = 5;
+/// The schema version this build writes: 2 added the results log, 6 the
+/// snapshots' compression.
+pub const SCHEMA_VERSION: i64 = 6;
+
+/// The zstd level snapshots are compressed at. Measured on the paper grid's
+/// snapshots (186-517 kB of checkpoint bytes each): level 1 shrinks them
+/// 6.2-6.9x at 740-1,100 MB/s, level 3 no further than 6.3-6.6x and
+/// slower (`docs/performance.md`, section 3, thirteenth round).
+pub const SNAPSHOT_ZSTD_LEVEL: i32 = 1;
+
+/// The `checkpoints.compression` of a snapshot stored zstd-compressed (the
+/// only kind this build writes; `''` is an uncompressed one, as every
+/// snapshot before schema version 6 was).
+const ZSTD: &str = "zstd";
 
 /// What went wrong with the database.
 #[derive(Debug, thiserror::Error)]
@@ -199,15 +211,18 @@ impl GenerationWrite {
     }
 }
 
-/// A run's full state after a step ([`crate::run::Run::checkpoint_bytes`]).
+/// A run's full state after a step ([`crate::run::Run::checkpoint_bytes`]),
+/// compressed as it is stored.
 #[derive(Debug, Clone)]
 pub struct SnapshotWrite {
     /// Generations completed.
     pub generation: u32,
     /// Steps applied ([`crate::run::Run::step`]): the log resumes here.
     pub step: u32,
-    /// The checkpoint bytes.
-    pub data: Vec<u8>,
+    /// The checkpoint bytes, zstd-compressed ([`SNAPSHOT_ZSTD_LEVEL`]).
+    /// Compressing here, on the run's own thread, keeps the work off the
+    /// one SQLite writer, which then stores and logs a sixth of the bytes.
+    pub compressed: Vec<u8>,
 }
 
 impl SnapshotWrite {
@@ -215,10 +230,12 @@ impl SnapshotWrite {
     /// `wire` (the run's wire genomes for this generation) where it has
     /// them: each genome is encoded once, for the leases and the snapshot.
     pub fn with_wire(run: &crate::run::Run, wire: &crate::genomes::WireGenomes) -> SnapshotWrite {
+        let data = run.checkpoint_bytes_with(|id| wire.bytes(id));
         SnapshotWrite {
             generation: run.generation(),
             step: run.step(),
-            data: run.checkpoint_bytes_with(|id| wire.bytes(id)),
+            compressed: zstd::bulk::compress(&data, SNAPSHOT_ZSTD_LEVEL)
+                .expect("zstd compresses any bytes in memory at a valid level"),
         }
     }
 }
@@ -283,17 +300,26 @@ CREATE TABLE contributions (
 ALTER TABLE quarantine ADD COLUMN released_ms INTEGER;
 ";
 
+/// Schema version 6: how each snapshot's data is compressed (`'zstd'`,
+/// [`SNAPSHOT_ZSTD_LEVEL`]; the snapshots stored before version 6 keep `''`,
+/// uncompressed, and still load). A master older than version 6 refuses
+/// the file rather than misread a compressed snapshot.
+const SNAPSHOT_COMPRESSION: &str = "
+ALTER TABLE checkpoints ADD COLUMN compression TEXT NOT NULL DEFAULT '';
+";
+
 /// Each schema version after the first with the SQL that makes it from the
 /// one before, in order. A new database runs [`SCHEMA`] and then all of
 /// them; an older one, those after its version, one transaction each. (A
 /// version-1 checkpoint is the full state at its generation, so version 2's
 /// empty log continues it; steps stored before version 5 have no
 /// contributors, so a worker quarantined later lists none of them.)
-const MIGRATIONS: [(i64, &str); 4] = [
+const MIGRATIONS: [(i64, &str); 5] = [
     (2, RESULTS_TABLE),
     (3, GENERATION_DETAIL),
     (4, QUARANTINE_TABLE),
     (5, CONTRIBUTIONS_TABLE),
+    (6, SNAPSHOT_COMPRESSION),
 ];
 const _: () = assert!(MIGRATIONS[MIGRATIONS.len() - 1].0 == SCHEMA_VERSION);
 
@@ -748,16 +774,33 @@ impl Store {
         Ok(())
     }
 
-    /// The latest checkpoint of a run.
+    /// The latest checkpoint of a run, decompressed
+    /// ([`crate::run::Run::restore_bytes`] reads it).
     pub fn checkpoint(&self, run_id: u64) -> Result<Option<Vec<u8>>, StoreError> {
-        let conn = self.conn.lock().expect("store lock");
-        conn.query_row(
-            "SELECT data FROM checkpoints WHERE run_id = ?1",
-            [run_id as i64],
-            |r| r.get(0),
-        )
-        .optional()
-        .map_err(self.err())
+        let row: Option<(Vec<u8>, String)> = {
+            let conn = self.conn.lock().expect("store lock");
+            conn.query_row(
+                "SELECT data, compression FROM checkpoints WHERE run_id = ?1",
+                [run_id as i64],
+                |r| Ok((r.get(0)?, r.get(1)?)),
+            )
+            .optional()
+            .map_err(self.err())?
+        };
+        let corrupt = |detail: String| StoreError::Corrupt {
+            path: self.path.clone(),
+            detail: format!("run {run_id}'s snapshot {detail}"),
+        };
+        match row {
+            None => Ok(None),
+            Some((data, c)) if c.is_empty() => Ok(Some(data)),
+            // Decompressed outside the store's lock: restarts load runs'
+            // snapshots from several threads.
+            Some((data, c)) if c == ZSTD => zstd::stream::decode_all(&data[..])
+                .map(Some)
+                .map_err(|e| corrupt(format!("does not decompress ({e})"))),
+            Some((_, c)) => Err(corrupt(format!("has an unknown compression {c:?}"))),
+        }
     }
 
     const RUN_COLUMNS: &'static str =
@@ -1014,9 +1057,9 @@ fn put_snapshot(
     snap: &SnapshotWrite,
 ) -> rusqlite::Result<()> {
     tx.prepare_cached(
-        "INSERT OR REPLACE INTO checkpoints (run_id, generation, data) VALUES (?1, ?2, ?3)",
+        "INSERT OR REPLACE INTO checkpoints (run_id, generation, data, compression) VALUES (?1, ?2, ?3, ?4)",
     )?
-    .execute(params![run as i64, snap.generation, snap.data])?;
+    .execute(params![run as i64, snap.generation, snap.compressed, ZSTD])?;
     tx.prepare_cached("DELETE FROM results WHERE run_id = ?1 AND step < ?2")?
         .execute(params![run as i64, snap.step])?;
     Ok(())

@@ -1,14 +1,16 @@
 //! The store's generation rows: what a run computes is what is read back
 //! (species sizes and the champion's size included), a database of schema
 //! version 2 gains the champion's size from its stored genomes, and a
-//! quarantined worker's results are traced to the steps that applied them.
+//! quarantined worker's results are traced to the steps that applied them,
+//! and snapshots are stored compressed and read back bit for bit.
 
 use common::ProfileKind;
 use common::genome::{Genome, GenomeLimits};
 use master::evolve::evaluate_pending;
 use master::experiment::ExperimentSpec;
 use master::run::{GenerationStats, Run, RunState, encode_results};
-use master::store::{GenerationWrite, StepWrite, Store, Suspect};
+use master::genomes::WireGenomes;
+use master::store::{GenerationWrite, SnapshotWrite, StepWrite, Store, StoreError, Suspect};
 
 const SPEC: &str = r#"
 name = "store"
@@ -107,6 +109,7 @@ fn a_version_2_database_gains_the_champions_size_and_no_species_sizes() {
              ALTER TABLE generations DROP COLUMN species_sizes;
              DROP TABLE quarantine;
              DROP TABLE contributions;
+             ALTER TABLE checkpoints DROP COLUMN compression;
              UPDATE meta SET value = '2' WHERE key = 'schema_version';",
         )
         .unwrap();
@@ -274,4 +277,69 @@ fn a_champion_that_stays_shares_its_json_and_a_new_one_is_serialised() {
         shared > 0 && fresh > 1,
         "{shared} shared, {fresh} serialised"
     );
+}
+
+#[test]
+fn snapshots_are_stored_compressed_and_read_back_bit_for_bit() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("store.db");
+    let store = Store::open(&path).unwrap();
+    let plans = ExperimentSpec::parse(SPEC).unwrap().plan().unwrap();
+    let (_, ids) = store
+        .create_experiment("store", 3, SPEC, &plans, "test", "test")
+        .unwrap();
+    let plan = &plans[0];
+    let mut run = Run::new(plan.domain, plan.method, plan.config.clone(), plan.seed).unwrap();
+    while run.generation() < 3 {
+        let results = evaluate_pending(&run, ProfileKind::Corrected, 2);
+        run.next_generation(results).unwrap();
+    }
+    // As the service stores one: from the run's wire genomes.
+    let snapshot = SnapshotWrite::with_wire(&run, &WireGenomes::of(&run));
+    store.write_snapshots(&[(ids[0], snapshot)]).unwrap();
+    let whole = run.checkpoint_bytes();
+    let loaded = store.checkpoint(ids[0]).unwrap().unwrap();
+    assert!(loaded == whole, "the snapshot reads back as the run's checkpoint");
+    let restored = Run::restore_bytes(&loaded).unwrap();
+    assert!(restored.checkpoint_bytes() == whole);
+
+    let conn = rusqlite::Connection::open(&path).unwrap();
+    let (data, compression): (Vec<u8>, String) = conn
+        .query_row(
+            "SELECT data, compression FROM checkpoints WHERE run_id = ?1",
+            [ids[0] as i64],
+            |r| Ok((r.get(0)?, r.get(1)?)),
+        )
+        .unwrap();
+    assert_eq!(compression, "zstd");
+    assert!(
+        data.len() * 3 < whole.len(),
+        "stored {} bytes for a checkpoint of {}",
+        data.len(),
+        whole.len()
+    );
+    let set = |data: &[u8], compression: &str| {
+        conn.execute(
+            "UPDATE checkpoints SET data = ?1, compression = ?2 WHERE run_id = ?3",
+            rusqlite::params![data, compression, ids[0] as i64],
+        )
+        .unwrap();
+    };
+    // A snapshot stored uncompressed (before schema version 6) still loads.
+    set(&whole, "");
+    assert!(store.checkpoint(ids[0]).unwrap().unwrap() == whole);
+    // A damaged or unknown one is refused as damage, naming the run.
+    for (bytes, compression, says) in [
+        (&data[..data.len() / 2], "zstd", "does not decompress"),
+        (&data[..], "lz4", "has an unknown compression \"lz4\""),
+    ] {
+        set(bytes, compression);
+        let e = store.checkpoint(ids[0]).unwrap_err();
+        assert!(matches!(e, StoreError::Corrupt { .. }), "{e}");
+        let text = e.to_string();
+        assert!(
+            text.contains(&format!("run {}'s snapshot {says}", ids[0])),
+            "{text}"
+        );
+    }
 }
