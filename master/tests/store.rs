@@ -8,8 +8,8 @@ use common::ProfileKind;
 use common::genome::{Genome, GenomeLimits};
 use master::evolve::evaluate_pending;
 use master::experiment::ExperimentSpec;
-use master::run::{GenerationStats, Run, RunState, encode_results};
 use master::genomes::WireGenomes;
+use master::run::{GenerationStats, Run, RunState, encode_results};
 use master::store::{GenerationWrite, SnapshotWrite, StepWrite, Store, StoreError, Suspect};
 
 const SPEC: &str = r#"
@@ -299,7 +299,10 @@ fn snapshots_are_stored_compressed_and_read_back_bit_for_bit() {
     store.write_snapshots(&[(ids[0], snapshot)]).unwrap();
     let whole = run.checkpoint_bytes();
     let loaded = store.checkpoint(ids[0]).unwrap().unwrap();
-    assert!(loaded == whole, "the snapshot reads back as the run's checkpoint");
+    assert!(
+        loaded == whole,
+        "the snapshot reads back as the run's checkpoint"
+    );
     let restored = Run::restore_bytes(&loaded).unwrap();
     assert!(restored.checkpoint_bytes() == whole);
 
@@ -342,4 +345,15 @@ fn snapshots_are_stored_compressed_and_read_back_bit_for_bit() {
             "{text}"
         );
     }
+    // What a version-5 master left: no compression column, the snapshot
+    // as it is. The migration keeps it loadable.
+    set(&whole, "");
+    conn.execute_batch(
+        "ALTER TABLE checkpoints DROP COLUMN compression;
+         UPDATE meta SET value = '5' WHERE key = 'schema_version';",
+    )
+    .unwrap();
+    drop((conn, store));
+    let store = Store::open(&path).unwrap();
+    assert!(store.checkpoint(ids[0]).unwrap().unwrap() == whole);
 }
