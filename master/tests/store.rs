@@ -32,17 +32,25 @@ fn contributors(step: u32) -> Vec<(String, u32)> {
     }
 }
 
-/// Evolves the one run of [`SPEC`] for its generations, storing every
-/// step; returns the database path (in `dir`) and the statistics and
-/// champion JSON the run computed.
-fn evolve_into(dir: &std::path::Path) -> (std::path::PathBuf, Vec<(GenerationStats, String)>) {
+/// A new database in `dir` holding [`SPEC`]'s experiment: its path, the
+/// store, the run's id and its plan.
+fn store_with_run(
+    dir: &std::path::Path,
+) -> (std::path::PathBuf, Store, u64, master::experiment::RunPlan) {
     let path = dir.join("store.db");
     let store = Store::open(&path).unwrap();
     let plans = ExperimentSpec::parse(SPEC).unwrap().plan().unwrap();
     let (_, ids) = store
         .create_experiment("store", 3, SPEC, &plans, "test", "test")
         .unwrap();
-    let plan = &plans[0];
+    (path, store, ids[0], plans[0].clone())
+}
+
+/// Evolves the one run of [`SPEC`] for its generations, storing every
+/// step; returns the database path (in `dir`) and the statistics and
+/// champion JSON the run computed.
+fn evolve_into(dir: &std::path::Path) -> (std::path::PathBuf, Vec<(GenerationStats, String)>) {
+    let (path, store, id, plan) = store_with_run(dir);
     let mut run = Run::new(plan.domain, plan.method, plan.config.clone(), plan.seed).unwrap();
     let mut computed = Vec::new();
     let mut evaluations = 0;
@@ -58,7 +66,7 @@ fn evolve_into(dir: &std::path::Path) -> (std::path::PathBuf, Vec<(GenerationSta
         }
         store
             .write_steps(&[&StepWrite {
-                run_id: ids[0],
+                run_id: id,
                 step,
                 results: bytes,
                 generation,
@@ -282,13 +290,7 @@ fn a_champion_that_stays_shares_its_json_and_a_new_one_is_serialised() {
 #[test]
 fn snapshots_are_stored_compressed_and_read_back_bit_for_bit() {
     let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("store.db");
-    let store = Store::open(&path).unwrap();
-    let plans = ExperimentSpec::parse(SPEC).unwrap().plan().unwrap();
-    let (_, ids) = store
-        .create_experiment("store", 3, SPEC, &plans, "test", "test")
-        .unwrap();
-    let plan = &plans[0];
+    let (path, store, id, plan) = store_with_run(dir.path());
     let mut run = Run::new(plan.domain, plan.method, plan.config.clone(), plan.seed).unwrap();
     while run.generation() < 3 {
         let results = evaluate_pending(&run, ProfileKind::Corrected, 2);
@@ -296,9 +298,9 @@ fn snapshots_are_stored_compressed_and_read_back_bit_for_bit() {
     }
     // As the service stores one: from the run's wire genomes.
     let snapshot = SnapshotWrite::with_wire(&run, &WireGenomes::of(&run));
-    store.write_snapshots(&[(ids[0], snapshot)]).unwrap();
+    store.write_snapshots(&[(id, snapshot)]).unwrap();
     let whole = run.checkpoint_bytes();
-    let loaded = store.checkpoint(ids[0]).unwrap().unwrap();
+    let loaded = store.checkpoint(id).unwrap().unwrap();
     assert!(
         loaded == whole,
         "the snapshot reads back as the run's checkpoint"
@@ -310,7 +312,7 @@ fn snapshots_are_stored_compressed_and_read_back_bit_for_bit() {
     let (data, compression): (Vec<u8>, String) = conn
         .query_row(
             "SELECT data, compression FROM checkpoints WHERE run_id = ?1",
-            [ids[0] as i64],
+            [id as i64],
             |r| Ok((r.get(0)?, r.get(1)?)),
         )
         .unwrap();
@@ -324,24 +326,24 @@ fn snapshots_are_stored_compressed_and_read_back_bit_for_bit() {
     let set = |data: &[u8], compression: &str| {
         conn.execute(
             "UPDATE checkpoints SET data = ?1, compression = ?2 WHERE run_id = ?3",
-            rusqlite::params![data, compression, ids[0] as i64],
+            rusqlite::params![data, compression, id as i64],
         )
         .unwrap();
     };
     // A snapshot stored uncompressed (before schema version 6) still loads.
     set(&whole, "");
-    assert!(store.checkpoint(ids[0]).unwrap().unwrap() == whole);
+    assert!(store.checkpoint(id).unwrap().unwrap() == whole);
     // A damaged or unknown one is refused as damage, naming the run.
     for (bytes, compression, says) in [
         (&data[..data.len() / 2], "zstd", "does not decompress"),
         (&data[..], "lz4", "has an unknown compression \"lz4\""),
     ] {
         set(bytes, compression);
-        let e = store.checkpoint(ids[0]).unwrap_err();
+        let e = store.checkpoint(id).unwrap_err();
         assert!(matches!(e, StoreError::Corrupt { .. }), "{e}");
         let text = e.to_string();
         assert!(
-            text.contains(&format!("run {}'s snapshot {says}", ids[0])),
+            text.contains(&format!("run {}'s snapshot {says}", id)),
             "{text}"
         );
     }
@@ -355,5 +357,5 @@ fn snapshots_are_stored_compressed_and_read_back_bit_for_bit() {
     .unwrap();
     drop((conn, store));
     let store = Store::open(&path).unwrap();
-    assert!(store.checkpoint(ids[0]).unwrap().unwrap() == whole);
+    assert!(store.checkpoint(id).unwrap().unwrap() == whole);
 }
