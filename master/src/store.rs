@@ -27,8 +27,10 @@ pub const SCHEMA_VERSION: i64 = 6;
 
 /// The zstd level snapshots are compressed at. Measured on the paper grid's
 /// snapshots (186-517 kB of checkpoint bytes each): level 1 shrinks them
-/// 6.2-6.9x at 740-1,100 MB/s, level 3 no further than 6.3-6.6x and
-/// slower (`docs/performance.md`, section 3, thirteenth round).
+/// 6.2-6.9x at 740-1,100 MB/s; levels 2 and 3 reach 6.6x and 6.3x on the
+/// larger one, slower (690 and 470 MB/s); `--fast=3` is faster but left
+/// SQLite more bytes and paid less (`docs/performance.md`, section 3,
+/// thirteenth round).
 pub const SNAPSHOT_ZSTD_LEVEL: i32 = 1;
 
 /// The `checkpoints.compression` of a snapshot stored zstd-compressed (the
