@@ -222,8 +222,9 @@ pub struct SnapshotWrite {
     /// Steps applied ([`crate::run::Run::step`]): the log resumes here.
     pub step: u32,
     /// The checkpoint bytes, zstd-compressed ([`SNAPSHOT_ZSTD_LEVEL`]).
-    /// Compressing here, on the run's own thread, keeps the work off the
-    /// one SQLite writer, which then stores and logs a sixth of the bytes.
+    /// Compressed where the snapshot is made (after a step, on the run's
+    /// own thread; at drain, in `Master::snapshot_idle`), never on the one
+    /// SQLite writer, which then stores and logs a sixth of the bytes.
     pub compressed: Vec<u8>,
 }
 

@@ -343,7 +343,7 @@ fn snapshots_are_stored_compressed_and_read_back_bit_for_bit() {
         assert!(matches!(e, StoreError::Corrupt { .. }), "{e}");
         let text = e.to_string();
         assert!(
-            text.contains(&format!("run {}'s snapshot {says}", id)),
+            text.contains(&format!("run {id}'s snapshot {says}")),
             "{text}"
         );
     }
