@@ -14,6 +14,8 @@ use proto::process::{exit_code, parse_args};
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 fn main() -> ExitCode {
+    // Before anything allocates much (see the function for why).
+    let _ = proto::process::disable_transparent_huge_pages();
     let cli = match parse_args::<cli::Cli>() {
         Ok(cli) => cli,
         Err(code) => return code,

@@ -94,6 +94,27 @@ pub fn one_line(text: &str) -> String {
     }
 }
 
+/// Turns transparent huge pages off for this process, as its first step
+/// (Linux; elsewhere it does nothing). mimalloc asks the kernel for huge
+/// pages on its arenas (`madvise(MADV_HUGEPAGE)`, which a kernel in the
+/// common `madvise` mode grants) and returns memory freed a second earlier
+/// (`MADV_DONTNEED`); the next allocation there faults in a fresh 2 MiB page
+/// that the kernel zeroes whole. On the master that zeroing was 10-14% of
+/// its CPU (`docs/performance.md` section 3, fourteenth round). mimalloc's
+/// own switch (`MIMALLOC_ALLOW_THP=0`) is read as the allocator starts,
+/// before `main`, so this sets the flag that switch sets
+/// (`PR_SET_THP_DISABLE`). The kernel checks it at each fault, so memory
+/// mapped before the call gets small pages from then on too, and children
+/// inherit it. Results never depend on it.
+///
+/// An error (a sandbox that refuses `prctl`) leaves huge pages as they
+/// were, which is only slower; the binaries ignore it.
+pub fn disable_transparent_huge_pages() -> std::io::Result<()> {
+    #[cfg(target_os = "linux")]
+    rustix::thread::disable_transparent_huge_pages(true)?;
+    Ok(())
+}
+
 /// The exit code of a command's result: success, or success when the error
 /// is a closed stdout, or the error's chain on one line of stderr and 1.
 pub fn exit_code<E>(result: Result<(), E>) -> ExitCode

@@ -366,3 +366,35 @@ fn compressed_leases_are_negotiated_and_change_no_bits() {
     );
     assert_eq!(history(&db), standalone_history(&dir, &t, 2));
 }
+
+/// The THP flag of a running process from `/proc/<pid>/status` (None on a
+/// kernel that does not report it, before Linux 5.0).
+fn thp_enabled(pid: u32) -> Option<bool> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let line = status.lines().find(|l| l.starts_with("THP_enabled:"))?;
+    Some(line.split_whitespace().nth(1)? != "0")
+}
+
+/// Both binaries turn transparent huge pages off for themselves as they
+/// start (`proto::process::disable_transparent_huge_pages`): mimalloc's
+/// freed arenas, faulted back in as fresh 2 MiB pages, cost the master
+/// 10-14% of its CPU in the kernel's page zeroing.
+#[test]
+fn master_and_worker_run_without_transparent_huge_pages() {
+    if thp_enabled(std::process::id()).is_none() {
+        eprintln!("skipped: this kernel does not report THP_enabled in /proc/self/status");
+        return;
+    }
+    let dir = TempDir::new("thp");
+    let port = free_port();
+    let mut master = start_master(&dir, port, &dir.join("m.sqlite"), &[], "m.log");
+    let mut worker = start_worker(&dir, port, "w1", &[]);
+    for p in [&master, &worker] {
+        let pid = p.child.id();
+        wait_until(Duration::from_secs(20), "THP off in the process", || {
+            thp_enabled(pid) == Some(false)
+        });
+    }
+    worker.kill();
+    master.kill();
+}

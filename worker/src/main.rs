@@ -96,6 +96,8 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    // Before anything allocates much (see the function for why).
+    let _ = proto::process::disable_transparent_huge_pages();
     match parse_args::<Cli>() {
         Ok(cli) => exit_code(run(cli)),
         Err(code) => code,
