@@ -99,8 +99,8 @@ pub fn one_line(text: &str) -> String {
 /// pages on its arenas (`madvise(MADV_HUGEPAGE)`, which a kernel in the
 /// common `madvise` mode grants) and returns memory freed a second earlier
 /// (`MADV_DONTNEED`); the next allocation there faults in a fresh 2 MiB page
-/// that the kernel zeroes whole. On the master that zeroing was 10-14% of
-/// its CPU (`docs/performance.md` section 3, fourteenth round). mimalloc's
+/// that the kernel initialises whole. On the master that was 5-14% of its
+/// CPU samples (`docs/performance.md` section 3, fourteenth round). mimalloc's
 /// own switch (`MIMALLOC_ALLOW_THP=0`) is read as the allocator starts,
 /// before `main`, so this sets the flag that switch sets
 /// (`PR_SET_THP_DISABLE`). The kernel checks it at each fault, so memory

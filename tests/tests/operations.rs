@@ -378,7 +378,7 @@ fn thp_enabled(pid: u32) -> Option<bool> {
 /// Both binaries turn transparent huge pages off for themselves as they
 /// start (`proto::process::disable_transparent_huge_pages`): mimalloc's
 /// freed arenas, faulted back in as fresh 2 MiB pages, cost the master
-/// 10-14% of its CPU in the kernel's page zeroing.
+/// 5-14% of its CPU samples in the kernel's page initialisation.
 #[test]
 fn master_and_worker_run_without_transparent_huge_pages() {
     if thp_enabled(std::process::id()).is_none() {
