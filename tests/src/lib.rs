@@ -284,6 +284,17 @@ pub fn tail(path: &Path, lines: usize) -> String {
     all[all.len().saturating_sub(lines)..].join("\n")
 }
 
+/// The value of a field of a running process's `/proc/PID/status`
+/// (`VmRSS`, `THP_enabled`), trimmed; None when the process or the field is
+/// not there.
+pub fn proc_status(pid: u32, field: &str) -> Option<String> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    status.lines().find_map(|l| {
+        let value = l.strip_prefix(field)?.strip_prefix(':')?;
+        Some(value.trim().to_string())
+    })
+}
+
 /// The body of a master's Prometheus `/metrics` page on 127.0.0.1:`port`
 /// (with the HTTP status line and headers, which no metric line matches).
 pub fn metrics_text(port: u16) -> String {

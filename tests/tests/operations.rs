@@ -370,9 +370,7 @@ fn compressed_leases_are_negotiated_and_change_no_bits() {
 /// The THP flag of a running process from `/proc/<pid>/status` (None on a
 /// kernel that does not report it, before Linux 5.0).
 fn thp_enabled(pid: u32) -> Option<bool> {
-    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
-    let line = status.lines().find(|l| l.starts_with("THP_enabled:"))?;
-    Some(line.split_whitespace().nth(1)? != "0")
+    proc_status(pid, "THP_enabled").map(|v| v != "0")
 }
 
 /// Both binaries turn transparent huge pages off for themselves as they
