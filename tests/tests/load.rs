@@ -92,6 +92,9 @@ fn one_hundred_runs_on_eight_workers() {
     let text = metrics_text(mport);
     let (evaluations, generations, runs) = stored(&db);
     let applied = metric(&text, "mbh_evaluations_total");
+    // Audits (a second worker's evaluation of a sampled genome, at the
+    // default rate) count as evaluations too, one each, and are never stored.
+    let audits = metric(&text, "mbh_audits_sent_total");
     let duplicates = metric(&text, "mbh_duplicate_evaluations_total");
     let stale = metric(&text, "mbh_stale_results_total");
     let p99 = metric(&text, "mbh_lease_rtt_seconds{quantile=\"0.99\"}");
@@ -109,10 +112,11 @@ fn one_hundred_runs_on_eight_workers() {
     assert_eq!(generations, RUNS * GENERATIONS, "no generation lost");
     // The initial population (generation 0, evaluated before the first
     // logged generation) has no generation row: POPULATION per run.
+    assert!(audits > 0.0, "the default audit rate sampled no genome");
     assert_eq!(
         applied as u64,
-        evaluations + u64::from(RUNS) * POPULATION,
-        "every applied evaluation is in a stored generation (or generation 0) once"
+        evaluations + u64::from(RUNS) * POPULATION + audits as u64,
+        "every applied evaluation is in a stored generation (or generation 0) once, or is an audit"
     );
     assert_eq!(duplicates, 0.0, "no evaluation arrived twice");
     assert!(p99.is_finite() && p99 > 0.0, "p99 {p99}");
