@@ -167,9 +167,13 @@ async fn bench_session(
     tally: Arc<Tally>,
     epoch: Instant,
 ) -> anyhow::Result<()> {
-    let mut client = proto::encoded::work_client::WorkClient::connect(addr)
-        .await?
-        .max_decoding_message_size(64 << 20);
+    // The workers' own endpoint (frame size, keepalives), so the master
+    // serves the bench's sessions as it serves `worker connect`.
+    let channel = proto::transport::Target::new(&addr, None, None)?
+        .channel()
+        .await?;
+    let mut client = proto::encoded::work_client::WorkClient::new(channel)
+        .max_decoding_message_size(proto::transport::MAX_CLIENT_MESSAGE_BYTES);
     let (tx, rx) = tokio::sync::mpsc::channel::<encoded::WorkerMessage>(1024);
     tx.send(encoded::WorkerMessage {
         body: Some(encoded::WorkerBody::Hello(v1::Hello {

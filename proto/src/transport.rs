@@ -21,6 +21,15 @@ const CONNECT_TIMEOUT: Duration = Duration::from_secs(5);
 const KEEPALIVE_INTERVAL: Duration = Duration::from_secs(5);
 /// How long a keepalive ping may go unanswered before the connection is dropped.
 const KEEPALIVE_TIMEOUT: Duration = Duration::from_secs(10);
+/// The largest HTTP/2 frame this client accepts (SETTINGS_MAX_FRAME_SIZE),
+/// which is the largest the master sends it. At HTTP/2's default of 16 KiB
+/// a lease went out as one `writev` per 16 KiB frame (h2 writes one data
+/// frame per flush); at 1 MiB a lease usually leaves in one frame, and the
+/// master made 63% fewer socket writes with real workers
+/// (`docs/performance.md` section 3, fifteenth round). The bytes, and so the
+/// results, are the same; a frame is held whole before it is delivered, so
+/// this also bounds what one frame can make a client buffer.
+pub const MAX_FRAME_BYTES: u32 = 1 << 20;
 
 /// Why a client could not be set up or connected.
 #[derive(Debug, thiserror::Error)]
@@ -149,6 +158,7 @@ impl Target {
         endpoint = endpoint
             .connect_timeout(CONNECT_TIMEOUT)
             .tcp_nodelay(true)
+            .max_frame_size(MAX_FRAME_BYTES)
             .http2_keep_alive_interval(KEEPALIVE_INTERVAL)
             .keep_alive_timeout(KEEPALIVE_TIMEOUT)
             .keep_alive_while_idle(true);
@@ -248,5 +258,45 @@ mod tests {
             Target::new("http://h:1", None, Some("bad\u{e9}")),
             Err(TransportError::TokenNotHeader)
         ));
+    }
+
+    /// The client's first SETTINGS frame, as a server reads it off the
+    /// socket, announces [`MAX_FRAME_BYTES`] (setting 0x5): without it the
+    /// master may send frames of HTTP/2's default 16 KiB only.
+    #[tokio::test]
+    async fn the_client_announces_large_frames() {
+        use tokio::io::AsyncReadExt;
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
+            .await
+            .expect("bind");
+        let url = format!("http://{}", listener.local_addr().expect("address"));
+        let target = Target::new(&url, None, None).expect("target");
+        // The handshake never completes (nothing answers), so the
+        // connection attempt runs beside the reading and is dropped after.
+        let connecting = tokio::spawn(async move { target.channel().await });
+        let (mut socket, _) = listener.accept().await.expect("accept");
+        let mut preface = [0u8; 24];
+        socket.read_exact(&mut preface).await.expect("preface");
+        assert_eq!(&preface, b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n");
+        let mut header = [0u8; 9];
+        socket.read_exact(&mut header).await.expect("frame header");
+        assert_eq!(header[3], 0x4, "the first frame is SETTINGS");
+        let len = u32::from_be_bytes([0, header[0], header[1], header[2]]) as usize;
+        let mut payload = vec![0u8; len];
+        socket.read_exact(&mut payload).await.expect("settings");
+        let settings: Vec<(u16, u32)> = payload
+            .chunks_exact(6)
+            .map(|c| {
+                (
+                    u16::from_be_bytes([c[0], c[1]]),
+                    u32::from_be_bytes([c[2], c[3], c[4], c[5]]),
+                )
+            })
+            .collect();
+        assert!(
+            settings.contains(&(0x5, MAX_FRAME_BYTES)),
+            "SETTINGS_MAX_FRAME_SIZE {MAX_FRAME_BYTES} not announced: {settings:?}"
+        );
+        connecting.abort();
     }
 }
