@@ -274,16 +274,22 @@ mod tests {
         // The handshake never completes (nothing answers), so the
         // connection attempt runs beside the reading and is dropped after.
         let connecting = tokio::spawn(async move { target.channel().await });
-        let (mut socket, _) = listener.accept().await.expect("accept");
-        let mut preface = [0u8; 24];
-        socket.read_exact(&mut preface).await.expect("preface");
-        assert_eq!(&preface, b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n");
-        let mut header = [0u8; 9];
-        socket.read_exact(&mut header).await.expect("frame header");
-        assert_eq!(header[3], 0x4, "the first frame is SETTINGS");
-        let len = u32::from_be_bytes([0, header[0], header[1], header[2]]) as usize;
-        let mut payload = vec![0u8; len];
-        socket.read_exact(&mut payload).await.expect("settings");
+        // A client that never writes fails the test instead of hanging it.
+        let payload = tokio::time::timeout(Duration::from_secs(20), async {
+            let (mut socket, _) = listener.accept().await.expect("accept");
+            let mut preface = [0u8; 24];
+            socket.read_exact(&mut preface).await.expect("preface");
+            assert_eq!(&preface, b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n");
+            let mut header = [0u8; 9];
+            socket.read_exact(&mut header).await.expect("frame header");
+            assert_eq!(header[3], 0x4, "the first frame is SETTINGS");
+            let len = u32::from_be_bytes([0, header[0], header[1], header[2]]) as usize;
+            let mut payload = vec![0u8; len];
+            socket.read_exact(&mut payload).await.expect("settings");
+            payload
+        })
+        .await
+        .expect("the client's preface and SETTINGS within 20 s");
         let settings: Vec<(u16, u32)> = payload
             .chunks_exact(6)
             .map(|c| {
