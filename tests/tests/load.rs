@@ -110,9 +110,9 @@ fn one_hundred_runs_on_eight_workers() {
     );
     assert_eq!(runs, RUNS, "every run stored generations");
     assert_eq!(generations, RUNS * GENERATIONS, "no generation lost");
+    assert!(audits > 0.0, "the default audit rate sampled no genome");
     // The initial population (generation 0, evaluated before the first
     // logged generation) has no generation row: POPULATION per run.
-    assert!(audits > 0.0, "the default audit rate sampled no genome");
     assert_eq!(
         applied as u64,
         evaluations + u64::from(RUNS) * POPULATION + audits as u64,
