@@ -22,8 +22,8 @@ use crate::experiment::RunPlan;
 use crate::run::{GenerationRecord, GenerationStats, RunState, SpeciesSize};
 
 /// The schema version this build writes: 2 added the results log, 6 the
-/// snapshots' compression.
-pub const SCHEMA_VERSION: i64 = 6;
+/// snapshots' compression, 7 stores each champion genome once per run.
+pub const SCHEMA_VERSION: i64 = 7;
 
 /// The zstd level snapshots are compressed at. Measured on the paper grid's
 /// snapshots (186-517 kB of checkpoint bytes each): level 1 shrinks them
@@ -186,6 +186,10 @@ pub struct GenerationWrite {
     /// The champion's genome JSON (shared with the run's next rows while
     /// the champion stays the same genome).
     pub champion_json: Arc<str>,
+    /// Whether the champion differs from the run's last stored one, so its
+    /// JSON goes into `champions` (a staying champion's row is there
+    /// already; schema version 7).
+    pub champion_new: bool,
     /// The champion's brain steps per robot, JSON.
     pub brain_steps_json: String,
 }
@@ -199,14 +203,15 @@ impl GenerationWrite {
     /// `scripts/master-cpu.sh` (`docs/performance.md` section 3, eleventh
     /// round).
     pub fn after(record: &GenerationRecord, last: Option<&(u64, Arc<str>)>) -> GenerationWrite {
-        let champion_json = match last {
-            Some((id, json)) if *id == record.champion_id => Arc::clone(json),
-            _ => record.champion.to_json().into(),
+        let (champion_json, champion_new) = match last {
+            Some((id, json)) if *id == record.champion_id => (Arc::clone(json), false),
+            _ => (record.champion.to_json().into(), true),
         };
         GenerationWrite {
             stats: record.stats.clone(),
             champion_id: record.champion_id,
             champion_json,
+            champion_new,
             brain_steps_json: serde_json::to_string(&record.champion_result.brain_steps)
                 .expect("brain steps serialise"),
         }
@@ -311,18 +316,71 @@ const SNAPSHOT_COMPRESSION: &str = "
 ALTER TABLE checkpoints ADD COLUMN compression TEXT NOT NULL DEFAULT '';
 ";
 
+/// Schema version 7: each run's champion genomes stored once, in
+/// `champions` (a rowid table: a genome's JSON is kilobytes, too large for
+/// a `WITHOUT ROWID` row), instead of in every generation row. A champion
+/// stayed the same genome in about half of the generations measured
+/// (`docs/performance.md`, section 3, sixteenth round), and each of those
+/// rows stored its 2 kB again. The rows, without the JSON, move to
+/// `generation_rows`, a `WITHOUT ROWID` table now that they are small
+/// (one B-tree keyed by run and generation: a step's transaction no longer
+/// also writes the separate primary-key index's page). The view
+/// `generations` joins the JSON back, with the columns in version 6's
+/// order, so a query written for the old table reads the same values.
+/// Older rows move over at open; their champions are deduplicated by
+/// `(run_id, champion_id)` (ids are unique within a run and a genome never
+/// changes). The view takes a version-6 writer's `INSERT` (the trigger
+/// `generations_insert`), so a master of the older build still serving
+/// the file when a newer tool (`master report --db`) migrates it goes on
+/// storing its generations rather than failing its next write.
+const CHAMPIONS_TABLE: &str = "
+CREATE TABLE champions (
+    run_id INTEGER NOT NULL REFERENCES runs(id), champion_id INTEGER NOT NULL, genome TEXT NOT NULL,
+    PRIMARY KEY (run_id, champion_id));
+INSERT OR IGNORE INTO champions (run_id, champion_id, genome)
+    SELECT run_id, champion_id, champion_genome FROM generations ORDER BY run_id, generation;
+CREATE TABLE generation_rows (
+    run_id INTEGER NOT NULL REFERENCES runs(id), generation INTEGER NOT NULL,
+    champion_fitness REAL NOT NULL, best_fitness REAL NOT NULL, mean_fitness REAL NOT NULL,
+    species INTEGER NOT NULL, champion_modules INTEGER NOT NULL, champion_brains_used INTEGER NOT NULL,
+    evaluations INTEGER NOT NULL, champion_id INTEGER NOT NULL, champion_brain_steps TEXT NOT NULL,
+    champion_neurons INTEGER NOT NULL, champion_links INTEGER NOT NULL, species_sizes TEXT NOT NULL,
+    PRIMARY KEY (run_id, generation)) WITHOUT ROWID;
+INSERT INTO generation_rows SELECT run_id, generation, champion_fitness, best_fitness, mean_fitness,
+    species, champion_modules, champion_brains_used, evaluations, champion_id, champion_brain_steps,
+    champion_neurons, champion_links, species_sizes FROM generations;
+DROP TABLE generations;
+CREATE VIEW generations AS SELECT g.run_id, g.generation, g.champion_fitness, g.best_fitness,
+    g.mean_fitness, g.species, g.champion_modules, g.champion_brains_used, g.evaluations,
+    g.champion_id, c.genome AS champion_genome, g.champion_brain_steps, g.champion_neurons,
+    g.champion_links, g.species_sizes
+  FROM generation_rows g LEFT JOIN champions c ON c.run_id = g.run_id AND c.champion_id = g.champion_id;
+CREATE TRIGGER generations_insert INSTEAD OF INSERT ON generations BEGIN
+  INSERT OR IGNORE INTO champions (run_id, champion_id, genome)
+    VALUES (NEW.run_id, NEW.champion_id, NEW.champion_genome);
+  INSERT OR REPLACE INTO generation_rows (run_id, generation, champion_fitness, best_fitness,
+      mean_fitness, species, champion_modules, champion_brains_used, evaluations, champion_id,
+      champion_brain_steps, champion_neurons, champion_links, species_sizes)
+    VALUES (NEW.run_id, NEW.generation, NEW.champion_fitness, NEW.best_fitness, NEW.mean_fitness,
+      NEW.species, NEW.champion_modules, NEW.champion_brains_used, NEW.evaluations,
+      NEW.champion_id, NEW.champion_brain_steps, coalesce(NEW.champion_neurons, 0),
+      coalesce(NEW.champion_links, 0), coalesce(NEW.species_sizes, ''));
+END;
+";
+
 /// Each schema version after the first with the SQL that makes it from the
 /// one before, in order. A new database runs [`SCHEMA`] and then all of
 /// them; an older one, those after its version, one transaction each. (A
 /// version-1 checkpoint is the full state at its generation, so version 2's
 /// empty log continues it; steps stored before version 5 have no
 /// contributors, so a worker quarantined later lists none of them.)
-const MIGRATIONS: [(i64, &str); 5] = [
+const MIGRATIONS: [(i64, &str); 6] = [
     (2, RESULTS_TABLE),
     (3, GENERATION_DETAIL),
     (4, QUARANTINE_TABLE),
     (5, CONTRIBUTIONS_TABLE),
     (6, SNAPSHOT_COMPRESSION),
+    (7, CHAMPIONS_TABLE),
 ];
 const _: () = assert!(MIGRATIONS[MIGRATIONS.len() - 1].0 == SCHEMA_VERSION);
 
@@ -623,11 +681,20 @@ impl Store {
             let run = w.run_id as i64;
             if let Some(g) = &w.generation {
                 let r = &g.stats;
+                if g.champion_new {
+                    tx.prepare_cached(
+                        "INSERT OR IGNORE INTO champions (run_id, champion_id, genome) VALUES (?1, ?2, ?3)",
+                    )
+                    .and_then(|mut st| {
+                        st.execute(params![run, g.champion_id as i64, &*g.champion_json])
+                    })
+                    .map_err(self.err())?;
+                }
                 tx.prepare_cached(
-                    "INSERT OR REPLACE INTO generations (run_id, generation, champion_fitness, best_fitness, mean_fitness,
-                        species, champion_modules, champion_brains_used, evaluations, champion_id, champion_genome, champion_brain_steps,
+                    "INSERT OR REPLACE INTO generation_rows (run_id, generation, champion_fitness, best_fitness, mean_fitness,
+                        species, champion_modules, champion_brains_used, evaluations, champion_id, champion_brain_steps,
                         champion_neurons, champion_links, species_sizes)
-                     VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15)",
+                     VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14)",
                 )
                 .and_then(|mut st| {
                     st.execute(params![
@@ -641,7 +708,6 @@ impl Store {
                         r.champion_brains_used,
                         r.evaluations as i64,
                         g.champion_id as i64,
-                        &*g.champion_json,
                         g.brain_steps_json,
                         r.champion_neurons,
                         r.champion_links,
@@ -923,7 +989,7 @@ impl Store {
         // grid). The species sizes read as '' (see `RunRow::last`).
         const LAST: &str = "SELECT generation, champion_fitness, best_fitness, mean_fitness,
             species, champion_modules, champion_brains_used, evaluations, champion_neurons,
-            champion_links, '' FROM generations
+            champion_links, '' FROM generation_rows
             WHERE run_id = ?1 ORDER BY generation DESC LIMIT 1";
         conn.prepare_cached(LAST)?
             .query_row([run as i64], generation_row)
@@ -956,7 +1022,7 @@ impl Store {
         let conn = self.conn.lock().expect("store lock");
         let mut stmt = conn
             .prepare_cached(
-                "SELECT generation, champion_fitness FROM generations
+                "SELECT generation, champion_fitness FROM generation_rows
                  WHERE run_id = ?1 AND generation > ?2 ORDER BY generation",
             )
             .map_err(self.err())?;
@@ -1070,7 +1136,7 @@ fn put_snapshot(
 
 const GENERATION_COLUMNS: &str = "SELECT generation, champion_fitness, best_fitness, mean_fitness,
     species, champion_modules, champion_brains_used, evaluations, champion_neurons, champion_links,
-    species_sizes FROM generations";
+    species_sizes FROM generation_rows";
 
 /// The stored form of a generation's species sizes: JSON `[[id, size], ...]`.
 fn species_sizes_text(sizes: &[SpeciesSize]) -> String {

@@ -1,6 +1,8 @@
 //! The store's generation rows: what a run computes is what is read back
 //! (species sizes and the champion's size included), a database of schema
-//! version 2 gains the champion's size from its stored genomes, and a
+//! version 2 gains the champion's size from its stored genomes, each
+//! champion genome is stored once per run and a version-6 database's
+//! champions move into that table with every row's JSON kept, and a
 //! quarantined worker's results are traced to the steps that applied them,
 //! and snapshots are stored compressed and read back bit for bit.
 
@@ -50,19 +52,35 @@ fn store_with_run(
 /// step; returns the database path (in `dir`) and the statistics and
 /// champion JSON the run computed.
 fn evolve_into(dir: &std::path::Path) -> (std::path::PathBuf, Vec<(GenerationStats, String)>) {
+    evolve_generations(dir, 4)
+}
+
+/// [`evolve_into`] for `generations` generations. Rows are written as the
+/// service writes them: each with the run's last stored champion, so a
+/// champion that stays is not stored again.
+fn evolve_generations(
+    dir: &std::path::Path,
+    generations: u32,
+) -> (std::path::PathBuf, Vec<(GenerationStats, String)>) {
     let (path, store, id, plan) = store_with_run(dir);
     let mut run = Run::new(plan.domain, plan.method, plan.config.clone(), plan.seed).unwrap();
     let mut computed = Vec::new();
     let mut evaluations = 0;
-    while run.generation() < plan.generations {
+    let mut last: Option<(u64, std::sync::Arc<str>)> = None;
+    while run.generation() < generations {
         let step = run.step();
         let results = evaluate_pending(&run, ProfileKind::Corrected, 2);
         evaluations += results.len() as u64;
         let bytes = encode_results(&results);
         let record = run.next_generation(results).unwrap();
-        let generation = record.as_ref().map(|r| GenerationWrite::after(r, None));
+        let generation = record
+            .as_ref()
+            .map(|r| GenerationWrite::after(r, last.as_ref()));
         if let Some(r) = &record {
             computed.push((r.stats.clone(), r.champion.to_json()));
+        }
+        if let Some(g) = &generation {
+            last = Some((g.champion_id, std::sync::Arc::clone(&g.champion_json)));
         }
         store
             .write_steps(&[&StepWrite {
@@ -111,6 +129,7 @@ fn a_version_2_database_gains_the_champions_size_and_no_species_sizes() {
     {
         // What a version-2 master left: no detail columns, no quarantine table.
         let conn = rusqlite::Connection::open(&path).unwrap();
+        back_to_version_6(&conn);
         conn.execute_batch(
             "ALTER TABLE generations DROP COLUMN champion_neurons;
              ALTER TABLE generations DROP COLUMN champion_links;
@@ -153,6 +172,224 @@ fn a_version_2_database_gains_the_champions_size_and_no_species_sizes() {
         )
         .unwrap();
     assert_eq!(version, master::store::SCHEMA_VERSION.to_string());
+}
+
+/// The columns of version 6's `generations` table, in its order: what the
+/// version-7 view must show a query written for the table.
+const VERSION_6_COLUMNS: [&str; 15] = [
+    "run_id",
+    "generation",
+    "champion_fitness",
+    "best_fitness",
+    "mean_fitness",
+    "species",
+    "champion_modules",
+    "champion_brains_used",
+    "evaluations",
+    "champion_id",
+    "champion_genome",
+    "champion_brain_steps",
+    "champion_neurons",
+    "champion_links",
+    "species_sizes",
+];
+
+/// Turns a current database back into what a version-6 master left: one
+/// `generations` table (a rowid table, as version 1 made it and version 3
+/// extended it) whose rows each hold their champion's JSON, no
+/// `champions` table.
+fn back_to_version_6(conn: &rusqlite::Connection) {
+    conn.execute_batch(
+        "CREATE TABLE v6 (
+            run_id INTEGER NOT NULL REFERENCES runs(id), generation INTEGER NOT NULL,
+            champion_fitness REAL NOT NULL, best_fitness REAL NOT NULL, mean_fitness REAL NOT NULL,
+            species INTEGER NOT NULL, champion_modules INTEGER NOT NULL, champion_brains_used INTEGER NOT NULL,
+            evaluations INTEGER NOT NULL, champion_id INTEGER NOT NULL, champion_genome TEXT NOT NULL,
+            champion_brain_steps TEXT NOT NULL, PRIMARY KEY (run_id, generation));
+         ALTER TABLE v6 ADD COLUMN champion_neurons INTEGER NOT NULL DEFAULT 0;
+         ALTER TABLE v6 ADD COLUMN champion_links INTEGER NOT NULL DEFAULT 0;
+         ALTER TABLE v6 ADD COLUMN species_sizes TEXT NOT NULL DEFAULT '';
+         INSERT INTO v6 SELECT * FROM generations;
+         DROP VIEW generations;
+         DROP TABLE generation_rows;
+         DROP TABLE champions;
+         ALTER TABLE v6 RENAME TO generations;
+         UPDATE meta SET value = '6' WHERE key = 'schema_version';",
+    )
+    .unwrap();
+}
+
+/// Column names of a table or view.
+fn columns(conn: &rusqlite::Connection, name: &str) -> Vec<String> {
+    let mut st = conn
+        .prepare(&format!("SELECT name FROM pragma_table_info('{name}')"))
+        .unwrap();
+    st.query_map([], |r| r.get(0))
+        .unwrap()
+        .collect::<Result<_, _>>()
+        .unwrap()
+}
+
+/// Each generation's champion read back (GetChampion's query and the
+/// `generations` view) against what the run computed, and the number of
+/// rows in `champions` against the distinct champions.
+fn check_champions(path: &std::path::Path, computed: &[(GenerationStats, String)]) {
+    let store = Store::open_existing(path).unwrap();
+    let run = store.runs(None).unwrap()[0].id;
+    for (stats, json) in computed {
+        let (g, genome, _) = store.champion(run, stats.generation).unwrap().unwrap();
+        assert_eq!(g, stats.generation);
+        assert_eq!(&genome, json, "generation {g}'s champion");
+    }
+    let (g, genome, _) = store.champion(run, 0).unwrap().unwrap();
+    let (stats, json) = computed.last().unwrap();
+    assert_eq!(
+        (g, &genome),
+        (stats.generation, json),
+        "the latest champion"
+    );
+    drop(store);
+    let conn = rusqlite::Connection::open(path).unwrap();
+    let viewed: Vec<String> = conn
+        .prepare("SELECT champion_genome FROM generations ORDER BY generation")
+        .unwrap()
+        .query_map([], |r| r.get(0))
+        .unwrap()
+        .collect::<Result<_, _>>()
+        .unwrap();
+    let wanted: Vec<&String> = computed.iter().map(|(_, j)| j).collect();
+    assert_eq!(viewed.iter().collect::<Vec<_>>(), wanted, "the view's JSON");
+    let distinct: std::collections::BTreeSet<&String> = wanted.iter().copied().collect();
+    let rows: i64 = conn
+        .query_row("SELECT count(*) FROM champions", [], |r| r.get(0))
+        .unwrap();
+    assert_eq!(rows as usize, distinct.len(), "one row per champion");
+    assert_eq!(columns(&conn, "generations"), VERSION_6_COLUMNS);
+}
+
+/// Over 12 generations in which the champion both stays and changes, each
+/// champion genome is stored once, and every generation reads back its own.
+#[test]
+fn each_champion_is_stored_once_and_every_generation_reads_its_own() {
+    let dir = tempfile::tempdir().unwrap();
+    let (path, computed) = evolve_generations(dir.path(), 12);
+    let distinct: std::collections::BTreeSet<&String> = computed.iter().map(|(_, j)| j).collect();
+    assert!(
+        distinct.len() > 1 && distinct.len() < computed.len(),
+        "{} champions over {} generations: the champion should both stay and change",
+        distinct.len(),
+        computed.len()
+    );
+    check_champions(&path, &computed);
+}
+
+/// A version-6 database (every row with its champion's JSON) opens as
+/// version 7 with each champion stored once and every row's JSON kept.
+#[test]
+fn a_version_6_database_moves_its_champions_into_one_row_each() {
+    let dir = tempfile::tempdir().unwrap();
+    let (path, computed) = evolve_generations(dir.path(), 12);
+    {
+        let conn = rusqlite::Connection::open(&path).unwrap();
+        back_to_version_6(&conn);
+        assert_eq!(
+            columns(&conn, "generations")
+                .iter()
+                .filter(|c| *c == "champion_genome")
+                .count(),
+            1
+        );
+        let rows: i64 = conn
+            .query_row(
+                "SELECT count(*) FROM generations WHERE length(champion_genome) > 0",
+                [],
+                |r| r.get(0),
+            )
+            .unwrap();
+        assert_eq!(
+            rows as usize,
+            computed.len(),
+            "every version-6 row has its JSON"
+        );
+    }
+    drop(Store::open(&path).unwrap());
+    let conn = rusqlite::Connection::open(&path).unwrap();
+    let version: String = conn
+        .query_row(
+            "SELECT value FROM meta WHERE key='schema_version'",
+            [],
+            |r| r.get(0),
+        )
+        .unwrap();
+    assert_eq!(version, "7");
+    assert!(
+        !columns(&conn, "generation_rows").contains(&"champion_genome".to_string()),
+        "the rows no longer hold the JSON"
+    );
+    drop(conn);
+    check_champions(&path, &computed);
+}
+
+/// A master of the version-6 build still serving a file that a newer tool
+/// migrated goes on storing its generations: its `INSERT` into
+/// `generations` (its exact statement) lands in the version-7 tables.
+#[test]
+fn a_version_6_masters_insert_is_stored_after_the_migration() {
+    let dir = tempfile::tempdir().unwrap();
+    let (path, computed) = evolve_generations(dir.path(), 3);
+    drop(Store::open(&path).unwrap());
+    let conn = rusqlite::Connection::open(&path).unwrap();
+    let run: i64 = conn
+        .query_row("SELECT id FROM runs", [], |r| r.get(0))
+        .unwrap();
+    let (champion_id, json): (i64, String) = conn
+        .query_row(
+            "SELECT champion_id, champion_genome FROM generations WHERE generation = 3",
+            [],
+            |r| Ok((r.get(0)?, r.get(1)?)),
+        )
+        .unwrap();
+    assert_eq!(json, computed[2].1);
+    // Generation 4 keeps generation 3's champion; generation 5 has a new
+    // one (any text: the store does not parse it here).
+    for (generation, id, genome) in [
+        (4, champion_id, json.as_str()),
+        (5, 999_999, "{\"new\": 1}"),
+    ] {
+        conn.execute(
+            "INSERT OR REPLACE INTO generations (run_id, generation, champion_fitness, best_fitness, mean_fitness,
+                species, champion_modules, champion_brains_used, evaluations, champion_id, champion_genome, champion_brain_steps,
+                champion_neurons, champion_links, species_sizes)
+             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15)",
+            rusqlite::params![run, generation, 1.5, 2.5, 0.5, 3, 2, 2, 40, id, genome, "[[1,2]]", 7, 9, "[[1,40]]"],
+        )
+        .unwrap();
+    }
+    let rows: i64 = conn
+        .query_row("SELECT count(*) FROM champions", [], |r| r.get(0))
+        .unwrap();
+    let distinct: std::collections::BTreeSet<&String> = computed.iter().map(|(_, j)| j).collect();
+    assert_eq!(rows as usize, distinct.len() + 1, "one new champion row");
+    drop(conn);
+    let store = Store::open_existing(&path).unwrap();
+    let run = run as u64;
+    assert_eq!(store.champion(run, 4).unwrap().unwrap().1, json);
+    let (g, genome, steps) = store.champion(run, 0).unwrap().unwrap();
+    assert_eq!(
+        (g, genome.as_str(), steps),
+        (5, "{\"new\": 1}", vec![vec![1, 2]])
+    );
+    let stored = store.generations(run, 4).unwrap();
+    assert_eq!(stored.len(), 2);
+    assert_eq!(
+        (
+            stored[1].generation,
+            stored[1].champion_neurons,
+            stored[1].champion_links,
+            stored[1].species_sizes.len()
+        ),
+        (5, 7, 9, 1)
+    );
 }
 
 #[test]
@@ -350,6 +587,7 @@ fn snapshots_are_stored_compressed_and_read_back_bit_for_bit() {
     // What a version-5 master left: no compression column, the snapshot
     // as it is. The migration keeps it loadable.
     set(&whole, "");
+    back_to_version_6(&conn);
     conn.execute_batch(
         "ALTER TABLE checkpoints DROP COLUMN compression;
          UPDATE meta SET value = '5' WHERE key = 'schema_version';",
