@@ -164,14 +164,10 @@ fn a_version_2_database_gains_the_champions_size_and_no_species_sizes() {
     }
     drop(store);
     let conn = rusqlite::Connection::open(&path).unwrap();
-    let version: String = conn
-        .query_row(
-            "SELECT value FROM meta WHERE key='schema_version'",
-            [],
-            |r| r.get(0),
-        )
-        .unwrap();
-    assert_eq!(version, master::store::SCHEMA_VERSION.to_string());
+    assert_eq!(
+        schema_version(&conn),
+        master::store::SCHEMA_VERSION.to_string()
+    );
 }
 
 /// The columns of version 6's `generations` table, in its order: what the
@@ -217,6 +213,16 @@ fn back_to_version_6(conn: &rusqlite::Connection) {
          UPDATE meta SET value = '6' WHERE key = 'schema_version';",
     )
     .unwrap();
+}
+
+/// The schema version a database file records.
+fn schema_version(conn: &rusqlite::Connection) -> String {
+    conn.query_row(
+        "SELECT value FROM meta WHERE key='schema_version'",
+        [],
+        |r| r.get(0),
+    )
+    .unwrap()
 }
 
 /// Column names of a table or view.
@@ -314,14 +320,7 @@ fn a_version_6_database_moves_its_champions_into_one_row_each() {
     }
     drop(Store::open(&path).unwrap());
     let conn = rusqlite::Connection::open(&path).unwrap();
-    let version: String = conn
-        .query_row(
-            "SELECT value FROM meta WHERE key='schema_version'",
-            [],
-            |r| r.get(0),
-        )
-        .unwrap();
-    assert_eq!(version, "7");
+    assert_eq!(schema_version(&conn), "7");
     assert!(
         !columns(&conn, "generation_rows").contains(&"champion_genome".to_string()),
         "the rows no longer hold the JSON"
