@@ -322,9 +322,11 @@ ALTER TABLE checkpoints ADD COLUMN compression TEXT NOT NULL DEFAULT '';
 /// stayed the same genome in about half of the generations measured
 /// (`docs/performance.md`, section 3, sixteenth round), and each of those
 /// rows stored its 2 kB again. The rows, without the JSON, move to
-/// `generation_rows`, a `WITHOUT ROWID` table now that they are small
-/// (one B-tree keyed by run and generation: a step's transaction no longer
-/// also writes the separate primary-key index's page). The view
+/// `generation_rows`, a `WITHOUT ROWID` table now that they are small (one
+/// B-tree keyed by run and generation, no separate primary-key index).
+/// This makes the file smaller and the rows quicker to read, not the
+/// writer cheaper: SQLite's WAL writes whole pages, and a step touches
+/// about as many as before (the section named above). The view
 /// `generations` joins the JSON back, with the columns in version 6's
 /// order, so a query written for the old table reads the same values.
 /// Older rows move over at open; their champions are deduplicated by
@@ -519,7 +521,7 @@ impl Store {
         }
         for (version, sql) in MIGRATIONS.into_iter().filter(|&(v, _)| found < v) {
             // Said before it starts: version 7 rewrites every generation row
-            // (about 4.5 s per 100,000 rows measured), long enough for a
+            // (about 4.5 s for 120,000 rows, measured), long enough for a
             // silent start to look hung.
             tracing::info!(path = %self.path, from = version - 1, to = version, "migrating the database's schema");
             let tx = conn.transaction().map_err(self.err())?;
