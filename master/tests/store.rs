@@ -236,6 +236,18 @@ fn columns(conn: &rusqlite::Connection, name: &str) -> Vec<String> {
         .unwrap()
 }
 
+/// How many different champion genomes a run computed.
+fn distinct_champions(computed: &[(GenerationStats, String)]) -> usize {
+    let jsons: std::collections::BTreeSet<&String> = computed.iter().map(|(_, j)| j).collect();
+    jsons.len()
+}
+
+/// How many rows `champions` holds.
+fn champion_rows(conn: &rusqlite::Connection) -> usize {
+    conn.query_row("SELECT count(*) FROM champions", [], |r| r.get::<_, i64>(0))
+        .unwrap() as usize
+}
+
 /// Each generation's champion read back (GetChampion's query and the
 /// `generations` view) against what the run computed, and the number of
 /// rows in `champions` against the distinct champions.
@@ -265,11 +277,11 @@ fn check_champions(path: &std::path::Path, computed: &[(GenerationStats, String)
         .unwrap();
     let wanted: Vec<&String> = computed.iter().map(|(_, j)| j).collect();
     assert_eq!(viewed.iter().collect::<Vec<_>>(), wanted, "the view's JSON");
-    let distinct: std::collections::BTreeSet<&String> = wanted.iter().copied().collect();
-    let rows: i64 = conn
-        .query_row("SELECT count(*) FROM champions", [], |r| r.get(0))
-        .unwrap();
-    assert_eq!(rows as usize, distinct.len(), "one row per champion");
+    assert_eq!(
+        champion_rows(&conn),
+        distinct_champions(computed),
+        "one row per champion"
+    );
     assert_eq!(columns(&conn, "generations"), VERSION_6_COLUMNS);
 }
 
@@ -279,11 +291,10 @@ fn check_champions(path: &std::path::Path, computed: &[(GenerationStats, String)
 fn each_champion_is_stored_once_and_every_generation_reads_its_own() {
     let dir = tempfile::tempdir().unwrap();
     let (path, computed) = evolve_generations(dir.path(), 12);
-    let distinct: std::collections::BTreeSet<&String> = computed.iter().map(|(_, j)| j).collect();
+    let distinct = distinct_champions(&computed);
     assert!(
-        distinct.len() > 1 && distinct.len() < computed.len(),
-        "{} champions over {} generations: the champion should both stay and change",
-        distinct.len(),
+        distinct > 1 && distinct < computed.len(),
+        "{distinct} champions over {} generations: the champion should both stay and change",
         computed.len()
     );
     check_champions(&path, &computed);
@@ -364,11 +375,11 @@ fn a_version_6_masters_insert_is_stored_after_the_migration() {
         )
         .unwrap();
     }
-    let rows: i64 = conn
-        .query_row("SELECT count(*) FROM champions", [], |r| r.get(0))
-        .unwrap();
-    let distinct: std::collections::BTreeSet<&String> = computed.iter().map(|(_, j)| j).collect();
-    assert_eq!(rows as usize, distinct.len() + 1, "one new champion row");
+    assert_eq!(
+        champion_rows(&conn),
+        distinct_champions(&computed) + 1,
+        "one new champion row"
+    );
     drop(conn);
     let store = Store::open_existing(&path).unwrap();
     let run = run as u64;
