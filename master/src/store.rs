@@ -319,9 +319,9 @@ ALTER TABLE checkpoints ADD COLUMN compression TEXT NOT NULL DEFAULT '';
 /// Schema version 7: each run's champion genomes stored once, in
 /// `champions` (a rowid table: a genome's JSON is kilobytes, too large for
 /// a `WITHOUT ROWID` row), instead of in every generation row. A champion
-/// stayed the same genome in about half of the generations measured
+/// stayed the same genome in a third to a half of the generations measured
 /// (`docs/performance.md`, section 3, sixteenth round), and each of those
-/// rows stored its 2 kB again. The rows, without the JSON, move to
+/// rows stored its JSON again. The rows, without the JSON, move to
 /// `generation_rows`, a `WITHOUT ROWID` table now that they are small (one
 /// B-tree keyed by run and generation, no separate primary-key index).
 /// This makes the file smaller and the rows quicker to read, not the
