@@ -347,8 +347,10 @@ fn a_version_6_database_moves_its_champions_into_one_row_each() {
 fn a_version_6_masters_insert_is_stored_after_the_migration() {
     let dir = tempfile::tempdir().unwrap();
     let (path, computed) = evolve_generations(dir.path(), 3);
+    back_to_version_6(&rusqlite::Connection::open(&path).unwrap());
     drop(Store::open(&path).unwrap());
     let conn = rusqlite::Connection::open(&path).unwrap();
+    assert_eq!(schema_version(&conn), "7");
     let run: i64 = conn
         .query_row("SELECT id FROM runs", [], |r| r.get(0))
         .unwrap();
