@@ -34,11 +34,16 @@ pub fn closer_than(a: &Genome, b: &Genome, cfg: &NeatConfig, threshold: f64) -> 
 /// The distance's sum in its fixed order, returned early (the partial sum)
 /// once it is at or above `stop` (never, for NaN).
 ///
-/// The lists are walked by taking their last genes off (`split_last`), so
-/// the loop has no index to check against the lengths: about 30%
-/// fewer instructions per gene than indexing from the end, for the same
-/// additions in the same order (`tests::the_walk_sums_as_the_spec_reads`,
-/// `docs/performance.md` section 3, ninth round).
+/// The lists are walked from their ends as runs of matched genes, each run
+/// a zip of the two reversed tails (one counter, no index to check against
+/// either length), with one unmatched gene between two runs. The partial
+/// sum is compared with `stop` only after an unmatched gene, not at every
+/// matched one: the sum never falls, so when it is checked changes when the
+/// walk stops but not whether [`closer_than`] answers yes. The additions
+/// are the same ones in the same order (`tests::the_walk_sums_as_the_spec_reads`).
+/// The loop before this one checked both lengths and the stop at every
+/// gene: 25 instructions per matched gene against 12 (`docs/performance.md`
+/// section 3, seventeenth round).
 #[inline(always)]
 fn walk(a: &Genome, b: &Genome, cfg: &NeatConfig, stop: f64) -> f64 {
     let (mut a, mut b) = (a.links(), b.links());
@@ -52,19 +57,33 @@ fn walk(a: &Genome, b: &Genome, cfg: &NeatConfig, stop: f64) -> f64 {
         }
     };
     let mut d = 0.0;
-    while let (Some((x, rest_a)), Some((y, rest_b))) = (a.split_last(), b.split_last()) {
-        if d >= stop {
-            return d;
-        }
-        if x.innovation == y.innovation {
+    loop {
+        // The two tails of equal length, walked down with one counter.
+        let n = a.len().min(b.len());
+        let (tail_a, tail_b) = (&a[a.len() - n..], &b[b.len() - n..]);
+        let mut k = n;
+        while k > 0 {
+            let (x, y) = (&tail_a[k - 1], &tail_b[k - 1]);
+            if x.innovation != y.innovation {
+                break;
+            }
             d += cfg.weight_coefficient * (x.weight - y.weight).abs();
-            (a, b) = (rest_a, rest_b);
-        } else if x.innovation > y.innovation {
+            k -= 1;
+        }
+        a = &a[..a.len() - n + k];
+        b = &b[..b.len() - n + k];
+        let (Some((x, rest_a)), Some((y, rest_b))) = (a.split_last(), b.split_last()) else {
+            break;
+        };
+        if x.innovation > y.innovation {
             d += unmatched(x.innovation, top_b);
             a = rest_a;
         } else {
             d += unmatched(y.innovation, top_a);
             b = rest_b;
+        }
+        if d >= stop {
+            return d;
         }
     }
     // One list is empty: the other's rest in one addition (none when both are).
