@@ -182,29 +182,44 @@ impl Population {
     /// Initialisation after generation 0 is evaluated: speciate in list
     /// order, statistics and targets, and the complexity reference.
     pub fn initialise(&mut self, rng: &mut RunRng, cfg: &NeatConfig) {
-        let index = self.index();
+        let mut reps = self.representatives();
         for i in 0..self.individuals.len() {
-            self.speciate(i, &index, cfg);
+            self.speciate(i, &mut reps, cfg);
         }
         self.statistics(rng, cfg);
         self.complexity_ref = self.complexity;
     }
 
+    /// Where each species' representative (Members[0]) is in the list, in
+    /// table order. A speciation pass finds them once and keeps the list
+    /// beside the table as species are founded, instead of looking each
+    /// representative's id up at every comparison (`docs/performance.md`
+    /// section 3, seventeenth round).
+    fn representatives(&self) -> Vec<usize> {
+        if self.species.is_empty() {
+            return Vec::new();
+        }
+        let index = self.index();
+        self.species.iter().map(|s| index[&s.members[0]]).collect()
+    }
+
     /// The first species in individual i's search order whose
-    /// representative is closer than the threshold.
-    fn compatible(&self, i: usize, index: &IdIndex, cfg: &NeatConfig) -> Option<usize> {
+    /// representative is closer than the threshold (`reps`:
+    /// [`Population::representatives`]).
+    fn compatible(&self, i: usize, reps: &[usize], cfg: &NeatConfig) -> Option<usize> {
+        debug_assert_eq!(reps.len(), self.species.len());
         let ind = &self.individuals[i];
         search_order(&self.species, &ind.parent_species).find(|&k| {
-            let rep = &self.individuals[index[&self.species[k].members[0]]].genome;
+            let rep = &self.individuals[reps[k]].genome;
             closer_than(&ind.genome, rep, cfg, self.threshold)
         })
     }
 
     /// Places individual i in the first compatible species (its parent
-    /// species first), or founds a new one. `index` maps genome ids to list
-    /// positions (at least those of the representatives).
-    fn speciate(&mut self, i: usize, index: &IdIndex, cfg: &NeatConfig) {
-        if let Some(k) = self.compatible(i, index, cfg) {
+    /// species first), or founds a new one at the table's end (and its
+    /// representative at the end of `reps`).
+    fn speciate(&mut self, i: usize, reps: &mut Vec<usize>, cfg: &NeatConfig) {
+        if let Some(k) = self.compatible(i, reps, cfg) {
             let id = self.individuals[i].id;
             self.species[k].members.push(id);
             self.individuals[i].species = self.species[k].id;
@@ -215,6 +230,7 @@ impl Population {
         self.individuals[i].species = sid;
         self.species
             .push(Species::founded(sid, self.individuals[i].id));
+        reps.push(i);
     }
 
     /// Step 8: sort members, champion, stagnation and pardon, means, targets, elites, complexity.
@@ -389,11 +405,10 @@ impl Population {
     /// Step 5: the offspring join the list in birth order, each speciated
     /// as it arrives (the list only grows here).
     fn add_offspring(&mut self, offspring: Vec<Individual>, cfg: &NeatConfig) {
-        let mut index = self.index();
+        let mut reps = self.representatives();
         for o in offspring {
-            index.insert(o.id, self.individuals.len());
             self.individuals.push(o);
-            self.speciate(self.individuals.len() - 1, &index, cfg);
+            self.speciate(self.individuals.len() - 1, &mut reps, cfg);
         }
     }
 
@@ -444,9 +459,9 @@ impl Population {
     /// Re-assigns every genome, in list order, into a new table.
     fn respeciate(&mut self, cfg: &NeatConfig) {
         let old: HashMap<u64, Species> = self.species.drain(..).map(|s| (s.id, s)).collect();
-        let index = self.index();
+        let mut reps = Vec::new();
         for i in 0..self.individuals.len() {
-            if let Some(k) = self.compatible(i, &index, cfg) {
+            if let Some(k) = self.compatible(i, &reps, cfg) {
                 self.species[k].members.push(self.individuals[i].id);
                 self.individuals[i].species = self.species[k].id;
                 continue;
@@ -470,6 +485,7 @@ impl Population {
             self.individuals[i].species = new.id;
             let at = self.species.partition_point(|s| s.id < new.id);
             self.species.insert(at, new);
+            reps.insert(at, i);
         }
     }
 
