@@ -864,21 +864,54 @@ impl Genome {
         links: ChildLinks,
         limits: &GenomeLimits,
     ) -> Result<Genome, ChildLinks> {
-        // The neurons and the module width are `first`'s own, so only the
-        // links are compared with `first`'s.
-        let same = first.hidden_are_ends
-            && limits.check(first.neurons.len(), first.links.len()).is_ok()
-            && first.has_links_of(&links.links)
-            && finite_weights(&links.links).is_ok();
-        if !same {
+        if !first.reweighted_by(&links.links, limits) {
             return Err(links);
         }
-        Ok(Genome {
-            neurons: first.neurons.clone(),
-            links: links.links,
-            module_width: first.module_width,
+        Ok(first.with_own_links(links.links))
+    }
+
+    /// [`Genome::reweighted_child`] for links gathered as a plain list, and
+    /// given back when they are not `first` reweighted. When they are, their
+    /// pairs are `first`'s,
+    /// which never repeat, so a [`ChildLinks`] fed them in order would have
+    /// kept every one of them as it came: the answer is the same as
+    /// `reweighted_child`'s for those links (crossover's
+    /// `an_uncombined_child_is_the_general_child`). Crossover's common
+    /// child (the other parent's unmatched genes not combined) is gathered
+    /// this way, without looking each pair up (`docs/performance.md`
+    /// section 3, seventeenth round).
+    pub fn reweighted_list(
+        first: &Genome,
+        links: Vec<Link>,
+        limits: &GenomeLimits,
+    ) -> Result<Genome, Vec<Link>> {
+        if !first.reweighted_by(&links, limits) {
+            return Err(links);
+        }
+        Ok(first.with_own_links(links))
+    }
+
+    /// Whether `links` make `first` reweighted: a valid child of `first`'s
+    /// neurons (every hidden one an end) whose links differ from `first`'s
+    /// in finite weights only.
+    fn reweighted_by(&self, links: &[Link], limits: &GenomeLimits) -> bool {
+        // The neurons and the module width are `first`'s own, so only the
+        // links are compared with `first`'s.
+        self.hidden_are_ends
+            && limits.check(self.neurons.len(), self.links.len()).is_ok()
+            && self.has_links_of(links)
+            && finite_weights(links).is_ok()
+    }
+
+    /// This genome's neurons and module width with `links` that
+    /// [`Genome::reweighted_by`] accepted.
+    fn with_own_links(&self, links: Vec<Link>) -> Genome {
+        Genome {
+            neurons: self.neurons.clone(),
+            links,
+            module_width: self.module_width,
             hidden_are_ends: true,
-        })
+        }
     }
 
     /// This genome with link weights changed by `change`, which is given

@@ -22,21 +22,17 @@ pub fn crossover(
     f2: f64,
     combine: f64,
 ) -> Result<(Genome, bool), GenomeError> {
+    let (first_dominant, combine) = dominance(rng, f1, f2, combine);
+    if !combine {
+        return uncombined_child(rng, g1, g2, first_dominant);
+    }
     let child = ChildLinks::for_parents(g1.links().len(), g2.links().len());
-    crossover_with(rng, g1, f1, g2, f2, combine, child)
+    crossover_with(rng, g1, g2, first_dominant, combine, child)
 }
 
-/// [`crossover`], gathering the child's links into `child` (empty), which
-/// finds them by their ends with a hash table or a filter.
-fn crossover_with(
-    rng: &mut RunRng,
-    g1: &Genome,
-    f1: f64,
-    g2: &Genome,
-    f2: f64,
-    combine: f64,
-    mut child: ChildLinks,
-) -> Result<(Genome, bool), GenomeError> {
+/// The first two draws: whether parent 1 dominates (a draw only on a tie),
+/// then whether the dominated parent's unmatched genes are combined in.
+fn dominance(rng: &mut RunRng, f1: f64, f2: f64, combine: f64) -> (bool, bool) {
     let first_dominant = if f1 > f2 {
         true
     } else if f2 > f1 {
@@ -44,7 +40,74 @@ fn crossover_with(
     } else {
         rng.uniform() < TIE_FIRST_DOMINANT
     };
-    let combine = rng.uniform() < combine;
+    (first_dominant, rng.uniform() < combine)
+}
+
+/// [`crossover_with`]'s child when the other parent's unmatched genes are
+/// left out (nine children in ten at the paper's `combine_disjoint_excess`
+/// of 0.1): one gene for each of the dominant parent's, in its order, a
+/// matched one from either parent by a draw. Those genes are gathered as a
+/// plain list, the dominant parent's links with the other's matched genes
+/// put in where drawn, and checked to be parent 1 reweighted
+/// ([`Genome::reweighted_list`]), as most children are whichever parent
+/// dominates, because the two are mostly of one structure. Only a list that
+/// is not goes through a [`ChildLinks`], fed the same genes in the same
+/// order, so the child is the general one in every case
+/// (`tests::an_uncombined_child_is_the_general_child`). Gathering through a
+/// `ChildLinks` looked up every gene's pair, about 45 instructions per gene
+/// (`docs/performance.md` section 3, seventeenth round).
+fn uncombined_child(
+    rng: &mut RunRng,
+    g1: &Genome,
+    g2: &Genome,
+    first_dominant: bool,
+) -> Result<(Genome, bool), GenomeError> {
+    let (a, b) = (g1.links(), g2.links());
+    let (dominant, other) = if first_dominant { (a, b) } else { (b, a) };
+    let mut links = dominant.to_vec();
+    let mut rest = other;
+    for gene in links.iter_mut() {
+        // The other parent's genes below this one are unmatched, and left out.
+        while let Some((y, after)) = rest.split_first() {
+            if y.innovation >= gene.innovation {
+                break;
+            }
+            rest = after;
+        }
+        if let Some((y, after)) = rest.split_first()
+            && y.innovation == gene.innovation
+        {
+            let from_first = rng.uniform() <= MATCHED_FROM_FIRST;
+            if from_first != first_dominant {
+                *gene = *y;
+            }
+            rest = after;
+        }
+    }
+    let limits = GenomeLimits::default();
+    match Genome::reweighted_list(g1, links, &limits) {
+        Ok(genome) => Ok((genome, true)),
+        Err(links) => {
+            let mut child = ChildLinks::for_parents(a.len(), b.len());
+            for gene in &links {
+                child.add(gene, true);
+            }
+            finish(g1, g2, child, &limits)
+        }
+    }
+}
+
+/// [`crossover`] after its first two draws, gathering the child's links
+/// into `child` (empty), which finds them by their ends with a hash table
+/// or a filter.
+fn crossover_with(
+    rng: &mut RunRng,
+    g1: &Genome,
+    g2: &Genome,
+    first_dominant: bool,
+    combine: bool,
+    mut child: ChildLinks,
+) -> Result<(Genome, bool), GenomeError> {
     let (a, b) = (g1.links(), g2.links());
     // A gene whose pair the child already has only sets that link's weight
     // (when `overwrite`): `ChildLinks::add`.
@@ -76,16 +139,25 @@ fn crossover_with(
             j += 1;
         }
     }
+    finish(g1, g2, child, &GenomeLimits::default())
+}
+
+/// The child made of the gathered links. A child with parent 1's structure
+/// is parent 1's neurons with the new links; any other is made from both
+/// parents' neurons. When parent 1 has a hidden neuron that is no link's
+/// end, `child_of` leaves it out, so the child is not parent 1's structure
+/// either way.
+fn finish(
+    g1: &Genome,
+    g2: &Genome,
+    child: ChildLinks,
+    limits: &GenomeLimits,
+) -> Result<(Genome, bool), GenomeError> {
     // Matched and unmatched genes were taken in ascending innovation order.
     debug_assert!(child.links().is_sorted_by_key(|l| l.innovation));
-    // A child with parent 1's structure is parent 1's neurons with the new
-    // links; any other is made from both parents' neurons. When parent 1
-    // has a hidden neuron that is no link's end, `child_of` leaves it out,
-    // so the child is not parent 1's structure either way.
-    let limits = GenomeLimits::default();
-    match Genome::reweighted_child(g1, child, &limits) {
+    match Genome::reweighted_child(g1, child, limits) {
         Ok(genome) => Ok((genome, true)),
-        Err(child) => Genome::child_of(g1, g2, child, g1.module_width() == 3, &limits)
+        Err(child) => Genome::child_of(g1, g2, child, g1.module_width() == 3, limits)
             .map(|genome| (genome, false)),
     }
 }
@@ -149,22 +221,22 @@ mod tests {
             let combine = if case % 4 < 2 { 1.0 } else { 0.0 };
             let (mut r1, mut r2) = (rng.clone(), rng.clone());
             let room = g1.links().len().max(g2.links().len());
+            let (dominant, combined) = dominance(&mut r1, f1, f2, combine);
+            assert_eq!(dominance(&mut r2, f1, f2, combine), (dominant, combined));
             let by_filter = crossover_with(
                 &mut r1,
                 &g1,
-                f1,
                 &g2,
-                f2,
-                combine,
+                dominant,
+                combined,
                 ChildLinks::new(room, false),
             );
             let by_table = crossover_with(
                 &mut r2,
                 &g1,
-                f1,
                 &g2,
-                f2,
-                combine,
+                dominant,
+                combined,
                 ChildLinks::new(room, true),
             );
             assert_eq!(by_filter, by_table, "case {case}");
@@ -184,5 +256,100 @@ mod tests {
             reweighted > 60,
             "only {reweighted} children were parent 1's structure"
         );
+    }
+
+    /// `uncombined_child` is `crossover_with`'s child without combining,
+    /// with either parent dominant, and leaves the generator where it does:
+    /// on parents that share genes (a reweighted copy of parent 1, thinned
+    /// or whole, or another sampled genome), and on those where the plain list is not
+    /// parent 1 reweighted, so that the `ChildLinks` path must answer:
+    /// matched innovations on other pairs (which can repeat a pair) and on
+    /// disabled links.
+    #[test]
+    fn an_uncombined_child_is_the_general_child() {
+        let mut rng = RunRng::new(17);
+        // Children that are parent 1 reweighted, by whether it dominated.
+        let (mut reweighted, mut other, mut drawn) = ([0, 0], 0, 0);
+        for case in 0..800u64 {
+            let (d, m) = (
+                Domain::ALL[case as usize % 4],
+                Method::ALL[case as usize % 8],
+            );
+            let g1 = sample_genome(d, m, case, (case % 9) as usize);
+            let a = g1.links();
+            let g2 = match case % 4 {
+                0 => sample_genome(d, m, case + 1000, (case % 7) as usize),
+                1 => {
+                    let keep = if (case / 4) % 2 == 0 { 0.8 } else { 1.0 };
+                    let mut links = Vec::new();
+                    for l in a {
+                        if rng.uniform() < keep {
+                            let weight = rng.uniform() * 3.0 - 1.5;
+                            links.push(Link { weight, ..*l });
+                        }
+                    }
+                    Genome::new(
+                        g1.neurons().to_vec(),
+                        links,
+                        g1.module_width() == 3,
+                        &Default::default(),
+                    )
+                    .expect("a thinned parent is valid")
+                }
+                2 => {
+                    // Each link under its successor's innovation.
+                    let mut links = a.to_vec();
+                    for k in 0..links.len() {
+                        links[k].innovation = a
+                            .get(k + 1)
+                            .map_or(a[k].innovation + 1000, |n| n.innovation);
+                    }
+                    Genome::new(
+                        g1.neurons().to_vec(),
+                        links,
+                        g1.module_width() == 3,
+                        &Default::default(),
+                    )
+                    .expect("the same pairs under shifted innovations are valid")
+                }
+                _ => {
+                    let links = a
+                        .iter()
+                        .map(|l| Link {
+                            enabled: rng.uniform() < 0.7,
+                            weight: rng.uniform() * 3.0 - 1.5,
+                            ..*l
+                        })
+                        .collect();
+                    Genome::new(
+                        g1.neurons().to_vec(),
+                        links,
+                        g1.module_width() == 3,
+                        &Default::default(),
+                    )
+                    .expect("disabled links are valid")
+                }
+            };
+            let (mut r1, mut r2) = (rng.clone(), rng.clone());
+            let first_dominant = (case / 8) % 2 == 0;
+            let fast = uncombined_child(&mut r1, &g1, &g2, first_dominant);
+            let child = ChildLinks::for_parents(a.len(), g2.links().len());
+            let general = crossover_with(&mut r2, &g1, &g2, first_dominant, false, child);
+            assert_eq!(fast, general, "case {case}");
+            let (after1, after2) = (r1.uniform(), r2.uniform());
+            assert_eq!(after1.to_bits(), after2.to_bits(), "case {case}");
+            drawn += usize::from(after1.to_bits() != rng.clone().uniform().to_bits());
+            match fast {
+                Ok((_, true)) => reweighted[usize::from(first_dominant)] += 1,
+                _ => other += 1,
+            }
+            rng.uniform();
+        }
+        assert!(
+            reweighted.iter().all(|&n| n > 40),
+            "children that were parent 1 reweighted (parent 2, 1 dominant): {reweighted:?}"
+        );
+        assert!(other > 200, "only {other} children took the general path");
+        assert!(drawn > 500, "only {drawn} children drew for a matched gene");
     }
 }
