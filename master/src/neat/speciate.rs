@@ -15,8 +15,9 @@ pub fn distance(a: &Genome, b: &Genome, cfg: &NeatConfig) -> f64 {
     walk(a, b, cfg, f64::NAN)
 }
 
-/// `distance(a, b, cfg) < threshold`, stopping as soon as the partial sum
-/// reaches the threshold, as the original does (`docs/spec/neat.md` 5.7).
+/// `distance(a, b, cfg) < threshold`, stopping once the partial sum has
+/// reached the threshold, as the original does (`docs/spec/neat.md` 5.7;
+/// here checked after each unmatched gene, see `walk`).
 /// Exact: every term is at least 0 (the coefficients are checked to be,
 /// here as well as in the config), and adding a non-negative number never
 /// lowers a sum under round-to-nearest, so once the sum is at or above the
