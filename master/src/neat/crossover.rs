@@ -172,6 +172,18 @@ mod tests {
     /// `g` with its links given new innovation ids from `base` on and new
     /// weights: the same (source, target) pairs under other genes, as two
     /// generations' separate innovation tables can make them.
+    /// `g`'s neurons with `links` (valid ones: its own links reweighted,
+    /// thinned, disabled or under other innovations).
+    fn with_links(g: &Genome, links: Vec<Link>) -> Genome {
+        Genome::new(
+            g.neurons().to_vec(),
+            links,
+            g.module_width() == 3,
+            &Default::default(),
+        )
+        .expect("the parent's neurons with these links are valid")
+    }
+
     fn reinnovated(g: &Genome, base: u64, rng: &mut RunRng) -> Genome {
         let links = g
             .links()
@@ -183,13 +195,7 @@ mod tests {
                 ..*l
             })
             .collect();
-        Genome::new(
-            g.neurons().to_vec(),
-            links,
-            g.module_width() == 3,
-            &Default::default(),
-        )
-        .expect("same structure")
+        with_links(g, links)
     }
 
     #[test]
@@ -288,13 +294,7 @@ mod tests {
                             links.push(Link { weight, ..*l });
                         }
                     }
-                    Genome::new(
-                        g1.neurons().to_vec(),
-                        links,
-                        g1.module_width() == 3,
-                        &Default::default(),
-                    )
-                    .expect("a thinned parent is valid")
+                    with_links(&g1, links)
                 }
                 2 => {
                     // Each link under its successor's innovation.
@@ -304,13 +304,7 @@ mod tests {
                             .get(k + 1)
                             .map_or(a[k].innovation + 1000, |n| n.innovation);
                     }
-                    Genome::new(
-                        g1.neurons().to_vec(),
-                        links,
-                        g1.module_width() == 3,
-                        &Default::default(),
-                    )
-                    .expect("the same pairs under shifted innovations are valid")
+                    with_links(&g1, links)
                 }
                 _ => {
                     let links = a
@@ -321,13 +315,7 @@ mod tests {
                             ..*l
                         })
                         .collect();
-                    Genome::new(
-                        g1.neurons().to_vec(),
-                        links,
-                        g1.module_width() == 3,
-                        &Default::default(),
-                    )
-                    .expect("disabled links are valid")
+                    with_links(&g1, links)
                 }
             };
             let (mut r1, mut r2) = (rng.clone(), rng.clone());
