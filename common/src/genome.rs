@@ -872,10 +872,9 @@ impl Genome {
 
     /// [`Genome::reweighted_child`] for links gathered as a plain list, and
     /// given back when they are not `first` reweighted. When they are, their
-    /// pairs are `first`'s,
-    /// which never repeat, so a [`ChildLinks`] fed them in order would have
-    /// kept every one of them as it came: the answer is the same as
-    /// `reweighted_child`'s for those links (crossover's
+    /// pairs are `first`'s, which never repeat, so a [`ChildLinks`] fed them
+    /// in order would have kept every one of them as it came: the answer is
+    /// the same as `reweighted_child`'s for those links (crossover's
     /// `an_uncombined_child_is_the_general_child`). Crossover's common
     /// child (the other parent's unmatched genes not combined) is gathered
     /// this way, without looking each pair up (`docs/performance.md`

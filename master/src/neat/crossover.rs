@@ -44,8 +44,8 @@ fn dominance(rng: &mut RunRng, f1: f64, f2: f64, combine: f64) -> (bool, bool) {
 }
 
 /// [`crossover_with`]'s child when the other parent's unmatched genes are
-/// left out (nine children in ten at the paper's `combine_disjoint_excess`
-/// of 0.1): one gene for each of the dominant parent's, in its order, a
+/// left out (nine children in ten at the spec's `combine_disjoint_excess`
+/// of 0.1, `docs/spec/neat.md` 5.6): one gene for each of the dominant parent's, in its order, a
 /// matched one from either parent by a draw. Those genes are gathered as a
 /// plain list, the dominant parent's links with the other's matched genes
 /// put in where drawn, and checked to be parent 1 reweighted
@@ -169,9 +169,6 @@ mod tests {
     use common::sample::sample_genome;
     use common::{Domain, Method};
 
-    /// `g` with its links given new innovation ids from `base` on and new
-    /// weights: the same (source, target) pairs under other genes, as two
-    /// generations' separate innovation tables can make them.
     /// `g`'s neurons with `links` (valid ones: its own links reweighted,
     /// thinned, disabled or under other innovations).
     fn with_links(g: &Genome, links: Vec<Link>) -> Genome {
@@ -184,6 +181,9 @@ mod tests {
         .expect("the parent's neurons with these links are valid")
     }
 
+    /// `g` with its links given new innovation ids from `base` on and new
+    /// weights: the same (source, target) pairs under other genes, as two
+    /// generations' separate innovation tables can make them.
     fn reinnovated(g: &Genome, base: u64, rng: &mut RunRng) -> Genome {
         let links = g
             .links()
@@ -267,10 +267,10 @@ mod tests {
     /// `uncombined_child` is `crossover_with`'s child without combining,
     /// with either parent dominant, and leaves the generator where it does:
     /// on parents that share genes (a reweighted copy of parent 1, thinned
-    /// or whole, or another sampled genome), and on those where the plain list is not
-    /// parent 1 reweighted, so that the `ChildLinks` path must answer:
-    /// matched innovations on other pairs (which can repeat a pair) and on
-    /// disabled links.
+    /// or whole, or another sampled genome), and on those where the plain
+    /// list is not parent 1 reweighted, so that the `ChildLinks` path must
+    /// answer: matched innovations on other pairs (which can repeat a pair)
+    /// and on disabled links.
     #[test]
     fn an_uncombined_child_is_the_general_child() {
         let mut rng = RunRng::new(17);

@@ -1,8 +1,9 @@
 //! Genome ids to places in the population list, as reproduction and speciation look them up: a table for the recent ids, a map for the rest.
 //!
 //! A generation builds such an index several times (statistics, parent
-//! selection, speciating the offspring, re-speciation, the champion), each
-//! over the whole population, and a hash map insert per individual was
+//! selection, rebuilding the list, finding the species' representatives
+//! before the offspring are speciated, the champion), each over the whole
+//! population, and a hash map insert per individual was
 //! about 700 master instructions per evaluation in all (`docs/performance.md`
 //! section 3, eighth round). Genome ids are handed out one after another,
 //! so all of a generation's offspring and nearly all elites lie within two
