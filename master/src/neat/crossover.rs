@@ -99,7 +99,9 @@ fn uncombined_child(
 
 /// [`crossover`] after its first two draws, gathering the child's links
 /// into `child` (empty), which finds them by their ends with a hash table
-/// or a filter.
+/// or a filter. `crossover` takes this way only for combined children; for
+/// the others it is the general way that `uncombined_child` is tested
+/// against.
 fn crossover_with(
     rng: &mut RunRng,
     g1: &Genome,
