@@ -36,8 +36,8 @@ pub fn closer_than(a: &Genome, b: &Genome, cfg: &NeatConfig, threshold: f64) -> 
 /// once it is at or above `stop` (never, for NaN).
 ///
 /// The lists are walked from their ends as runs of matched genes, each run
-/// a zip of the two reversed tails (one counter, no index to check against
-/// either length), with one unmatched gene between two runs. The partial
+/// down the two lists' tails of equal length with one counter (no index to
+/// check against either length), with one unmatched gene between two runs. The partial
 /// sum is compared with `stop` only after an unmatched gene, not at every
 /// matched one: the sum never falls, so when it is checked changes when the
 /// walk stops but not whether [`closer_than`] answers yes. The additions
